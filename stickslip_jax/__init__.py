@@ -1,0 +1,30 @@
+"""stickslip_jax: batch simulation and chaos / stick-slip classification of two
+friction-coupled oscillators on a moving belt, in JAX and diffrax.
+
+Reproduces and extends Awrejcewicz, Dzyubak & Grebogi, *Estimation of chaotic and
+regular (stick-slip and slip-slip) oscillations exhibited by coupled oscillators with dry
+friction*, Nonlinear Dynamics 42 (2005).
+"""
+
+import importlib.metadata
+
+from ._classify import (
+    PAPER_SECTION_T01 as PAPER_SECTION_T01,
+    PAPER_SECTION_T02 as PAPER_SECTION_T02,
+    classify_grid as classify_grid,
+    paper_axis as paper_axis,
+)
+from ._indicators import (
+    STATUS_MEANINGS as STATUS_MEANINGS,
+    STICK_CLASS_MEANINGS as STICK_CLASS_MEANINGS,
+)
+from ._model import (
+    DEFAULT_PARAMETERS as DEFAULT_PARAMETERS,
+    DEFAULT_Y0 as DEFAULT_Y0,
+    PARAMETER_NAMES as PARAMETER_NAMES,
+    Params as Params,
+    Regularisation as Regularisation,
+)
+from ._simulate import simulate as simulate
+
+__version__ = importlib.metadata.version("stickslip_jax")
