@@ -11,9 +11,7 @@ from ._dataset import build_dataset
 from ._grid import make_grid
 from ._model import DEFAULT_PARAMETERS, DEFAULT_Y0
 from ._options import (
-    DEFAULT_ATOL,
     DEFAULT_MAX_STEPS,
-    DEFAULT_RTOL,
     check_unknown,
     make_numerics,
     make_protocol,
@@ -69,8 +67,8 @@ def classify_grid(
     perturbation: float = 0.005,
     twin_components=("x1", "x2"),
     solver=None,
-    rtol: float = DEFAULT_RTOL,
-    atol: float = DEFAULT_ATOL,
+    rtol: float | None = None,
+    atol: float | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
     regularisation=None,
     escape_radius: float = 1e6,
@@ -119,10 +117,12 @@ def classify_grid(
     ``twin_components = ("x1", "x2")`` (names from ``("x1", "v1", "x2", "v2")``).
 
     **Numerics:** ``solver`` (an explicit adaptive diffrax RK solver, default
-    ``diffrax.Tsit5()``), ``rtol = atol = 1e-8``, ``max_steps`` per solve,
-    ``regularisation`` (a :class:`~stickslip_jax.Regularisation` or its band as a
-    float), ``escape_radius`` (status ``escaped`` beyond it), ``dtype`` (``"float64"``
-    or ``"float32"``; the computation runs under ``jax.enable_x64`` accordingly).
+    ``diffrax.Tsit5()``), ``rtol``, ``atol`` (default ``1e-8`` in float64, ``1e-6`` in
+    float32), ``max_steps`` per solve, ``regularisation`` (a
+    :class:`~stickslip_jax.Regularisation` or its band as a float; default band
+    ``1e-5`` m/s in float64, ``1e-3`` in float32), ``escape_radius`` (status
+    ``escaped`` beyond it), ``dtype`` (``"float64"`` or ``"float32"``; the computation
+    runs under ``jax.enable_x64`` accordingly).
 
     **Execution:** ``chunk_size`` points per vmapped batch (default: as many as fit
     ``memory_budget`` bytes), ``progress`` prints points done, rate and ETA to stderr.

@@ -15,6 +15,7 @@ from ._model import Regularisation
 
 __all__ = [
     "DEFAULT_ATOL",
+    "DEFAULT_BAND",
     "DEFAULT_MAX_STEPS",
     "DEFAULT_RTOL",
     "check_unknown",
@@ -24,10 +25,12 @@ __all__ = [
     "resolve_dtype",
 ]
 
-#: Default relative and absolute tolerances (validated against the exact solution in
-#: ``tests/test_validation.py``).
-DEFAULT_RTOL: float = 1e-8
-DEFAULT_ATOL: float = 1e-8
+#: Default relative and absolute tolerances and smoothing band per dtype (float64
+#: validated against the exact solution in ``tests/test_validation.py``; float32 against
+#: float64 in ``tests/test_batch.py``).
+DEFAULT_RTOL: dict[str, float] = {"float64": 1e-8, "float32": 1e-6}
+DEFAULT_ATOL: dict[str, float] = {"float64": 1e-8, "float32": 1e-6}
+DEFAULT_BAND: dict[str, float] = {"float64": 1e-5, "float32": 1e-3}
 DEFAULT_MAX_STEPS: int = 200_000
 
 
@@ -125,14 +128,14 @@ def make_numerics(
             "`solver` must be an explicit adaptive Runge-Kutta solver of diffrax "
             f"(e.g. diffrax.Tsit5(), diffrax.Dopri5(), diffrax.Dopri8()), got {solver!r}."
         )
-    rtol = _positive("rtol", rtol)
-    atol = _positive("atol", atol)
+    rtol = _positive("rtol", DEFAULT_RTOL[dtype.name] if rtol is None else rtol)
+    atol = _positive("atol", DEFAULT_ATOL[dtype.name] if atol is None else atol)
     if not (isinstance(max_steps, int | np.integer) and not isinstance(max_steps, bool)):
         raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
     if max_steps <= 0:
         raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
     if regularisation is None:
-        regularisation = Regularisation()
+        regularisation = Regularisation(band=DEFAULT_BAND[dtype.name])
     elif isinstance(regularisation, int | float) and not isinstance(regularisation, bool):
         regularisation = Regularisation(band=float(regularisation))
     elif not isinstance(regularisation, Regularisation):

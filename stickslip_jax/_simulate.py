@@ -14,9 +14,7 @@ from ._grid import make_grid
 from ._indicators import Numerics, Protocol, make_args, status_of
 from ._model import DEFAULT_PARAMETERS, DEFAULT_Y0, Params
 from ._options import (
-    DEFAULT_ATOL,
     DEFAULT_MAX_STEPS,
-    DEFAULT_RTOL,
     check_unknown,
     make_numerics,
     make_protocol,
@@ -82,8 +80,8 @@ def simulate(
     dt_save: float = 0.01,
     ts=None,
     solver=None,
-    rtol: float = DEFAULT_RTOL,
-    atol: float = DEFAULT_ATOL,
+    rtol: float | None = None,
+    atol: float | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
     regularisation=None,
     escape_radius: float = 1e6,

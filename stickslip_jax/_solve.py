@@ -77,7 +77,7 @@ def _forces(params: Params, q: Float[Array, "C 4"]) -> Float[Array, "C 2"]:
 
 
 def _can_hold(params: Params, force: Float[Array, "C 2"]) -> Bool[Array, "C 2"]:
-    T0 = params.T0
+    T0 = params.T0[None, :]
     return (jnp.abs(force) <= T0) & (T0 > 0)
 
 

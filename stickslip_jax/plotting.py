@@ -21,9 +21,11 @@ with :func:`matplotlib.pyplot.subplots`; it returns a :class:`PlotResult` ``(fig
 artists)`` so that callers (and tests) can inspect what was drawn.
 
 Colour choices: categorical maps use discrete samples of *cividis* (monotone lightness,
-readable in grey scale and by colour-blind readers); cells whose integration failed
-(``status != 0``) are drawn light grey with a dense hatch and are never counted as
-regular, chaotic or in any stick class.
+readable in grey scale and by colour-blind readers; the congruence map adds the
+Okabe-Ito orange and blue, still ordered in lightness); cells whose integration failed
+(``status != 0``) are drawn light grey with a dense cross hatch and are never counted as
+regular, chaotic or in any stick class.  Cells without data (NaN) are left blank.
+Phase portraits draw the orbit thin and dark and the stick segments thick and orange.
 """
 
 from __future__ import annotations
@@ -111,16 +113,13 @@ def _fmt_value(value: Any) -> str:
         return str(value)
 
 
-def _axis_label(obj: xr.DataArray | None, name: str, symbol: str | None = None) -> str:
+def _axis_label(obj: xr.DataArray, symbol: str) -> str:
     """``"<long_name> <symbol> [<units>]"``, e.g. ``"belt velocity v0 [m s-1]"``."""
-    attrs = obj.attrs if obj is not None else {}
-    long_name = attrs.get("long_name")
-    symbol = name if symbol is None else symbol
+    long_name = obj.attrs.get("long_name")
     parts = [str(long_name)] if long_name and str(long_name) != symbol else []
-    if symbol:
-        parts.append(symbol)
+    parts.append(symbol)
     label = " ".join(parts)
-    units = attrs.get("units")
+    units = obj.attrs.get("units")
     if units not in (None, ""):
         label += f" [{units}]"
     return label
@@ -269,7 +268,7 @@ def _prepare_grid(
     ref = next(iter(variables))
     sub = xr.Dataset(variables)
     if "status" in ds.data_vars:
-        sub["status"] = ds["status"]
+        sub["status"] = ds["status"].broadcast_like(variables[ref])
     return _grid_2d(sub, ref, x, y)
 
 
@@ -321,29 +320,29 @@ def _categorical_mesh(
         ax.add_collection(failed_coll, autolim=False)
 
     categories = [(k, labels[k], to_rgba(colors[k])) for k in range(n)]
+    handles: list[Any] = []
+    for k, label, rgba in categories:
+        count = int(np.sum(codes == k))
+        text = f"{label} ({count})" if legend_counts else label
+        if k == failed_code:
+            if count == 0:
+                continue
+            handles.append(
+                Patch(
+                    facecolor=rgba,
+                    edgecolor=FAILED_HATCH_COLOR,
+                    hatch=FAILED_HATCH,
+                    lw=0.5,
+                    label=text,
+                )
+            )
+        else:
+            handles.append(Patch(facecolor=rgba, edgecolor="0.3", lw=0.5, label=text))
+    for handle, label in legend_extra:
+        handle.set_label(label)
+        handles.append(handle)
     leg = None
     if legend:
-        handles: list[Any] = []
-        for k, label, rgba in categories:
-            count = int(np.sum(codes == k))
-            text = f"{label} ({count})" if legend_counts else label
-            if k == failed_code:
-                if count == 0:
-                    continue
-                handles.append(
-                    Patch(
-                        facecolor=rgba,
-                        edgecolor=FAILED_HATCH_COLOR,
-                        hatch=FAILED_HATCH,
-                        lw=0.5,
-                        label=text,
-                    )
-                )
-            else:
-                handles.append(Patch(facecolor=rgba, edgecolor="0.3", lw=0.5, label=text))
-        for handle, label in legend_extra:
-            handle.set_label(label)
-            handles.append(handle)
         leg = ax.legend(
             handles=handles,
             loc="upper left",
@@ -354,7 +353,13 @@ def _categorical_mesh(
             title_fontsize="small",
             frameon=False,
         )
-    return {"mesh": mesh, "failed": failed_coll, "legend": leg, "categories": categories}
+    return {
+        "mesh": mesh,
+        "failed": failed_coll,
+        "legend": leg,
+        "legend_handles": handles,
+        "categories": categories,
+    }
 
 
 def _map_title(
@@ -618,7 +623,9 @@ def plot_stick_class_map(
         brief = grid["brief_stick"].values
         brief_cells = (vals == brief_class) & (np.nan_to_num(brief.astype(float)) != 0) & ~failed
         handle = Line2D([], [], ls="none", marker="x", color="black", markersize=6)
-        label = f"{_STICK_SYMBOL} < 0.5 s but condition (5)"
+        label = (
+            f"{_STICK_SYMBOL} < 0.5 s, but\n" + r"$v_0 \max\,\Delta t_\mathrm{st} > \delta A_i$ (5)"
+        )
         if legend_counts:
             label += f" ({int(brief_cells.sum())})"
         legend_extra.append((handle, label))
@@ -684,21 +691,37 @@ def plot_classification(
     -------
     PlotResult
         ``ax`` is the 2x2 array of axes; ``artists`` maps ``"chaos1"``, ``"chaos2"``,
-        ``"stick1"``, ``"stick2"`` to the artists dicts of the panels.
+        ``"stick1"``, ``"stick2"`` to the artists dicts of the panels, and
+        ``"chaos_legend"``, ``"stick_legend"`` to the two shared legends (drawn in a narrow
+        third column).
     """
-    fig, axes = plt.subplots(
-        2, 2, figsize=figsize or (13.0, 8.5), layout="constrained", squeeze=False
+    fig, grid_axes = plt.subplots(
+        2,
+        3,
+        figsize=figsize or (13.0, 8.5),
+        layout="constrained",
+        squeeze=False,
+        width_ratios=[1.0, 1.0, 0.42],
     )
+    axes = grid_axes[:, :2]
     artists: dict[str, Any] = {}
     for col, osc in enumerate((1, 2)):
-        res = plot_chaos_map(
-            ds, osc, x=x, y=y, ax=axes[0, col], legend=col == 1, legend_counts=False
+        for row, (kind, func) in enumerate(
+            (("chaos", plot_chaos_map), ("stick", plot_stick_class_map))
+        ):
+            res = func(ds, osc, x=x, y=y, ax=axes[row, col], legend=False, legend_counts=False)
+            artists[f"{kind}{osc}"] = res.artists
+    # one shared legend per row, in its own column so that all four panels have equal size
+    for row, kind in enumerate(("chaos", "stick")):
+        lax = grid_axes[row, 2]
+        lax.set_axis_off()
+        artists[f"{kind}_legend"] = lax.legend(
+            handles=artists[f"{kind}1"]["legend_handles"],  # same categories in both panels
+            loc="center left",
+            borderaxespad=0.0,
+            fontsize="small",
+            frameon=False,
         )
-        artists[f"chaos{osc}"] = res.artists
-        res = plot_stick_class_map(
-            ds, osc, x=x, y=y, ax=axes[1, col], legend=col == 1, legend_counts=False
-        )
-        artists[f"stick{osc}"] = res.artists
     return PlotResult(fig, axes, artists)
 
 
@@ -854,7 +877,7 @@ def plot_phase_portrait(
                 marker="o",
                 markersize=2.5,
                 solid_capstyle="round",
-                label="stick (x' = v0)",
+                label=f"stick (x{osc}' = v0)",
                 zorder=3,
             )
         a.set_xlabel(_axis_label(traj["position"], f"x{osc}"))

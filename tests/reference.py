@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
 __all__ = [
     "DEFAULT_Y0",
@@ -98,6 +99,9 @@ DEFAULT_Y0: tuple[float, float, float, float] = (0.01, 0.5, 0.01, 0.5)
 _TOL_W_REL = 1e-10
 _TOL_F_REL = 1e-9
 _MAX_ZERO_SEGMENTS = 64
+# Interior samples per solver step used to detect double crossings missed by solve_ivp.
+_GUARD_SAMPLES = 7
+_EPS = float(np.finfo(float).eps)
 
 
 @dataclass(frozen=True)
@@ -407,53 +411,115 @@ def _make_rhs(p: Params, modes: tuple[int, int]) -> Callable[[float, NDArray], N
     return rhs
 
 
-def _event(fun: Callable[[float, NDArray], float], terminal: bool, direction: float) -> Any:
+@dataclass(frozen=True)
+class _Switching:
+    """A terminal switching condition of one mass for the current segment.
+
+    ``g`` is vectorised over states of shape ``(4,)`` or ``(4, n)``.  Inside the segment
+    ``side * g > 0`` holds; the segment ends when ``g`` crosses zero towards the other
+    side.  ``tol`` is the size of a wrong-side excursion that counts as a missed event.
+    """
+
+    mass: int
+    tag: str
+    side: float
+    g: Callable[[NDArray], Any]
+    tol: float
+
+
+def _attach(fun: Callable[[float, NDArray], Any], terminal: bool, direction: float) -> Any:
     fun.terminal = terminal  # type: ignore[attr-defined]
     fun.direction = direction  # type: ignore[attr-defined]
     return fun
 
 
-def _make_events(
-    p: Params, modes: tuple[int, int]
-) -> tuple[list[Any], list[tuple[int, str]]]:
-    """Event functions for a segment and their meaning ``(mass, tag)``.
+def _switching_conditions(p: Params, modes: tuple[int, int]) -> list[_Switching]:
+    """Terminal switching conditions for fixed modes.
 
-    Tags: ``"w"`` (slipping mass reaches belt speed), ``"up"`` / ``"down"`` (stuck
-    mass: ``F = T0`` upwards / ``F = -T0`` downwards), ``"v"`` (non-terminal
-    ``v_i = 0``).
+    Tags: ``"w"`` (slipping mass reaches the belt speed; ``SLIP_POS``: ``w`` decreasing
+    through zero, ``SLIP_NEG``: increasing), ``"up"`` / ``"down"`` (stuck mass:
+    ``F = T0`` upwards / ``F = -T0`` downwards).
     """
     v0 = float(p.v0)
     k1, k2 = float(p.k1), float(p.k2)
-    events: list[Any] = []
-    meta: list[tuple[int, str]] = []
+    tol_w = _TOL_W_REL * max(1.0, abs(v0))
+    out: list[_Switching] = []
     for i, mode in enumerate(modes):
-        t0 = p.t0[i]
         iv = 2 * i + 1
+        t0 = p.t0[i]
+        tol_f = _TOL_F_REL * max(1.0, t0)
         if mode in (SLIP_POS, SLIP_NEG):
-            # SLIP_POS: w > 0 decreasing through 0; SLIP_NEG: w < 0 increasing through 0.
-            events.append(
-                _event(lambda _t, y, iv=iv: v0 - y[iv], True, -1.0 if mode == SLIP_POS else 1.0)
-            )
-            meta.append((i, "w"))
+            out.append(_Switching(i, "w", float(mode), lambda y, iv=iv: v0 - y[iv], tol_w))
         elif mode == STICK:
             if i == 0:
 
-                def force(_t: float, y: NDArray) -> float:
+                def force(y: NDArray) -> Any:
                     return -(k1 + k2) * y[0] + k2 * y[2]
 
             else:
 
-                def force(_t: float, y: NDArray) -> float:
+                def force(y: NDArray) -> Any:
                     return k2 * (y[0] - y[2])
 
-            events.append(_event(lambda t, y, f=force, c=t0: f(t, y) - c, True, 1.0))
-            meta.append((i, "up"))
-            events.append(_event(lambda t, y, f=force, c=t0: f(t, y) + c, True, -1.0))
-            meta.append((i, "down"))
+            out.append(_Switching(i, "up", -1.0, lambda y, f=force, c=t0: f(y) - c, tol_f))
+            out.append(_Switching(i, "down", 1.0, lambda y, f=force, c=t0: f(y) + c, tol_f))
+    return out
+
+
+def _scipy_events(conds: list[_Switching], modes: tuple[int, int], t_seg0: float) -> list[Any]:
+    """solve_ivp event callables: the terminal conditions, then non-terminal ``v_i = 0``.
+
+    A terminal event function returns its inside value ``side`` at the segment start
+    ``t_seg0``: a switching condition that holds exactly at the start (e.g. ``w = 0``
+    right after a breakaway or a reversal) is then neither re-detected there nor hides
+    a genuine crossing inside the first step.
+    """
+    evs: list[Any] = []
+    for c in conds:
+
+        def ev(t: float, y: NDArray, c: _Switching = c) -> float:
+            return c.side if t <= t_seg0 else float(c.g(y))
+
+        evs.append(_attach(ev, True, -c.side))
+    for i, mode in enumerate(modes):
         if mode != STICK:
-            events.append(_event(lambda _t, y, iv=iv: y[iv], False, 0.0))
-            meta.append((i, "v"))
-    return events, meta
+            evs.append(_attach(lambda _t, y, iv=2 * i + 1: y[iv], False, 0.0))
+    return evs
+
+
+def _missed_crossing(
+    conds: list[_Switching], sol: Any, step_ts: NDArray[np.float64], t_seg0: float
+) -> tuple[float, int] | None:
+    """Earliest crossing that the step-end sign test of solve_ivp missed, if any.
+
+    Each step is sampled at interior points; a condition found beyond its tolerance on
+    the wrong side signals a double zero crossing inside one step.  Returns the
+    crossing time (located by Brent's method on the dense output) and the condition
+    index, or ``None``.
+    """
+    if step_ts.size < 2 or not conds:
+        return None
+    frac = np.linspace(0.0, 1.0, _GUARD_SAMPLES + 2)[1:]
+    ts = (step_ts[:-1, None] + np.diff(step_ts)[:, None] * frac[None, :]).ravel()
+    ys = np.asarray(sol(ts), dtype=float)
+    best: tuple[float, int] | None = None
+    for k, c in enumerate(conds):
+        h = c.side * np.asarray(c.g(ys), dtype=float)
+        bad = np.nonzero(h < -c.tol)[0]
+        if bad.size == 0:
+            continue
+        jb = int(bad[0])
+        good = np.nonzero(h[:jb] >= 0.0)[0]
+        ta = float(ts[good[-1]]) if good.size else t_seg0
+        tb = float(ts[jb])
+
+        def hfun(t: float, c: _Switching = c) -> float:
+            return 1.0 if t <= t_seg0 else c.side * float(c.g(np.asarray(sol(t))))
+
+        root = float(brentq(hfun, ta, tb, xtol=4 * _EPS, rtol=4 * _EPS))
+        if best is None or root < best[0]:
+            best = (root, k)
+    return best
 
 
 def _switch_kind(before: int, after: int) -> str:
@@ -525,7 +591,7 @@ def solve_exact(
 
     while True:
         rhs = _make_rhs(p, modes)
-        ev_funs, ev_meta = _make_events(p, modes)
+        conds = _switching_conditions(p, modes)
         res = solve_ivp(
             rhs,
             (t, t_end),
@@ -534,23 +600,38 @@ def solve_exact(
             rtol=rtol,
             atol=atol,
             dense_output=True,
-            events=ev_funs,
+            events=_scipy_events(conds, modes, t),
             max_step=max_step,
         )
         if res.status == -1:
             raise RuntimeError(f"solve_ivp failed at t={t}: {res.message}")
         t_stop = float(res.t[-1])
-        y_stop = np.asarray(res.y[:, -1], dtype=float).copy()
+        terminal = res.status == 1
+        fired: list[tuple[int, str]] = []
+        if terminal:
+            for k, c in enumerate(conds):
+                te = np.asarray(res.t_events[k], dtype=float)
+                if te.size and abs(te[-1] - t_stop) <= tol_t:
+                    fired.append((c.mass, c.tag))
+        if t_stop > t:
+            missed = _missed_crossing(conds, res.sol, np.asarray(res.sol.ts, dtype=float), t)
+            if missed is not None and missed[0] < t_stop - tol_t:
+                t_stop = missed[0]
+                terminal = True
+                fired = [(conds[missed[1]].mass, conds[missed[1]].tag)]
+        y_stop = (
+            np.asarray(res.sol(t_stop), dtype=float).reshape(4).copy()
+            if t_stop != float(res.t[-1])
+            else np.asarray(res.y[:, -1], dtype=float).copy()
+        )
         vz_t: list[NDArray[np.float64]] = [empty, empty]
         vz_x: list[NDArray[np.float64]] = [empty, empty]
-        fired: list[tuple[int, str]] = []
-        for k, (i, tag) in enumerate(ev_meta):
-            te = np.asarray(res.t_events[k], dtype=float)
-            if tag == "v":
-                vz_t[i] = te.copy()
-                vz_x[i] = np.asarray(res.y_events[k], dtype=float).reshape(-1, 4)[:, 2 * i]
-            elif res.status == 1 and te.size and abs(te[-1] - t_stop) <= tol_t:
-                fired.append((i, tag))
+        nonterminal = [i for i, mode in enumerate(modes) if mode != STICK]
+        for j, i in enumerate(nonterminal):
+            te = np.asarray(res.t_events[len(conds) + j], dtype=float)
+            xe = np.asarray(res.y_events[len(conds) + j], dtype=float).reshape(-1, 4)[:, 2 * i]
+            keep = te <= t_stop
+            vz_t[i], vz_x[i] = te[keep].copy(), xe[keep].copy()
         for i in range(2):  # stuck masses: exact closed form at the segment end
             if modes[i] == STICK:
                 y_stop[2 * i] = y[2 * i] + v0 * (t_stop - t)
@@ -569,7 +650,7 @@ def solve_exact(
         )
         t = t_stop
         y = y_stop
-        if res.status == 0 or t >= t_end - tol_t:
+        if not terminal or t >= t_end - tol_t:
             break
         if not fired:
             raise RuntimeError(f"terminal event at t={t} could not be identified")

@@ -349,6 +349,17 @@ def test_missing_and_extra_dimensions_raise():
     assert _mesh_codes(art["mesh"]).shape == (4, 5)
 
 
+def test_missing_cells_are_left_blank():
+    ds = make_grid()
+    wider = ds.reindex(v0=[*ds.v0.values, 3.5])  # NaN column: points never computed
+    _, _, art = plotting.plot_chaos_map(wider)
+    codes = _mesh_codes(art["mesh"])
+    assert np.isnan(codes[:, -1]).all() and not np.isnan(codes[:, :-1]).any()
+    np.testing.assert_array_equal(
+        codes[:, :-1], _mesh_codes(plotting.plot_chaos_map(ds)[2]["mesh"])
+    )
+
+
 def test_chaos_congruence_categories():
     ds = make_grid()
     _, _, art = plotting.plot_chaos_congruence(ds)
@@ -396,7 +407,7 @@ def test_stick_class_map_codes_and_crosses(oscillator):
     fail_cells = ds.status.where(ds.status != 0, drop=True)
     assert not {(float(v), float(t)) for v in fail_cells.v0 for t in fail_cells.T01} & got
     labels = [t.get_text() for t in art["legend"].get_texts()]
-    assert any("condition (5)" in t for t in labels)
+    assert any("(5)" in t and "0.5" in t for t in labels)
     assert ax.get_xlabel() == "belt velocity v0 [m s-1]"
 
 
