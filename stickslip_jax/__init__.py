@@ -26,5 +26,12 @@ from ._model import (
     Regularisation as Regularisation,
 )
 from ._simulate import simulate as simulate
+from ._store import (
+    StoreError as StoreError,
+    StoreIncompleteError as StoreIncompleteError,
+    StoreStatus as StoreStatus,
+    combine_store as combine_store,
+    store_status as store_status,
+)
 
 __version__ = importlib.metadata.version("stickslip_jax")

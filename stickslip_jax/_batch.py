@@ -6,27 +6,52 @@ shape and the compiled function is reused). Each chunk is one call of a
 ``jax.vmap``-ped :func:`~stickslip_jax._indicators.classify_point` under
 ``eqx.filter_jit``; parameter values, protocol numbers and tolerances are traced, so
 changing them never recompiles.
+
+With more than one local JAX device, every chunk is padded to a multiple of the device
+count and split across all of them (see :mod:`stickslip_jax._sharding`).
+
+With a store (see :mod:`stickslip_jax._store`), each finished chunk is written to disk
+as it completes, chunks already in the store are read instead of computed, and in a
+multi-process sweep each process computes only the chunks it owns
+(``index % process_count == process_index``) and then waits for the others.
+
+Test hook: the environment variable ``STICKSLIP_JAX_TEST_CHUNK_SLEEP`` (seconds, a
+float) makes the loop sleep after every stored chunk, so that tests can kill a sweep
+between two chunks. It is read only when a store is used and is meant for tests only.
 """
 
 from __future__ import annotations
 
+import logging
 import math
-from collections.abc import Callable, Iterator
+import os
+import time
+from collections.abc import Callable, Iterator, Sequence
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._indicators import Numerics, Protocol, classify_point
+from ._indicators import STATUS_MEANINGS, Numerics, Protocol, classify_point
 from ._model import PARAMETER_NAMES, Params
+from ._progress import Progress, format_counts
+from ._sharding import batch_runner
 
 __all__ = ["BYTES_PER_POINT", "chunk_size_for", "classify_batch", "iter_chunks", "run_chunks"]
+
+logger = logging.getLogger("stickslip_jax")
 
 #: Rough device memory per grid point of one chunk (solver state of the two solves,
 #: the vmapped while-loop buffers and the outputs), measured on the CPU with the default
 #: Tsit5 solver; used to turn a memory budget into a chunk size.
 BYTES_PER_POINT: int = 16 * 1024
+
+#: Environment variable of the test hook (see the module docstring).
+TEST_SLEEP_ENV = "STICKSLIP_JAX_TEST_CHUNK_SLEEP"
+
+#: Seconds between two looks at the store while waiting for other processes.
+POLL_INTERVAL: float = 1.0
 
 
 def chunk_size_for(
@@ -37,11 +62,17 @@ def chunk_size_for(
 ) -> int:
     """Points per chunk: ``chunk_size`` when given, else what fits ``memory_budget``."""
     if chunk_size is not None:
-        if not (isinstance(chunk_size, int | np.integer) and chunk_size > 0):
+        if not (
+            isinstance(chunk_size, int | np.integer)
+            and not isinstance(chunk_size, bool)
+            and chunk_size > 0
+        ):
             raise ValueError(f"`chunk_size` must be a positive integer, got {chunk_size!r}.")
         return int(min(chunk_size, n_points))
     if not (math.isfinite(memory_budget) and memory_budget > 0):
-        raise ValueError(f"`memory_budget` must be a positive number of bytes, got {memory_budget!r}.")
+        raise ValueError(
+            f"`memory_budget` must be a positive number of bytes, got {memory_budget!r}."
+        )
     fit = max(1, int(memory_budget // bytes_per_point))
     return int(min(fit, n_points))
 
@@ -58,16 +89,66 @@ def iter_chunks(n_points: int, chunk_size: int) -> Iterator[tuple[int, int]]:
         yield start, min(start + chunk_size, n_points)
 
 
-def chunk_params(points: dict[str, np.ndarray], start: int, stop: int, size: int, dtype) -> Params:
-    """The parameters of one chunk, padded to ``size`` points."""
+def chunk_params(
+    points: dict[str, np.ndarray], start: int, stop: int, size: int, dtype, sharding=None
+) -> Params:
+    """The parameters of one chunk, padded to ``size`` points (placed by ``sharding``)."""
     n = stop - start
     fields = {}
     for name in PARAMETER_NAMES:
         vals = points[name][start:stop]
         if n < size:
             vals = np.concatenate([vals, np.repeat(vals[-1:], size - n)])
-        fields[name] = jnp.asarray(vals, dtype=dtype)
+        if sharding is None:
+            fields[name] = jnp.asarray(vals, dtype=dtype)
+        else:
+            fields[name] = jax.device_put(np.asarray(vals, dtype=dtype), sharding)
     return Params(**fields)
+
+
+class _Outputs:
+    """The flat ``(N, ...)`` outputs, filled chunk by chunk, and the status counts."""
+
+    def __init__(self, n_points: int):
+        self.n_points = n_points
+        self.arrays: dict[str, np.ndarray] | None = None
+        self.counts = dict.fromkeys(STATUS_MEANINGS, 0)
+
+    def put(self, start: int, piece: dict[str, np.ndarray], where: str) -> None:
+        from ._store import StoreError
+
+        if self.arrays is None:
+            self.arrays = {
+                k: np.empty((self.n_points, *np.shape(a)[1:]), np.asarray(a).dtype)
+                for k, a in piece.items()
+            }
+        if set(piece) != set(self.arrays):
+            raise StoreError(
+                f"{where} holds the outputs {sorted(piece)}, expected {sorted(self.arrays)}."
+            )
+        for k, a in piece.items():
+            a = np.asarray(a)
+            target = self.arrays[k]
+            if a.dtype != target.dtype or a.shape[1:] != target.shape[1:]:
+                raise StoreError(
+                    f"{where}: output {k!r} is {a.dtype}{list(a.shape[1:])}, expected "
+                    f"{target.dtype}{list(target.shape[1:])}."
+                )
+            target[start : start + len(a)] = a
+        if "status" in piece:
+            codes = np.bincount(np.asarray(piece["status"], np.int64), minlength=len(self.counts))
+            for code, c in enumerate(codes[: len(STATUS_MEANINGS)]):
+                self.counts[STATUS_MEANINGS[code]] += int(c)
+
+
+def _compute(runner, points, start, stop, padded, protocol, numerics, dtype) -> dict:
+    params = chunk_params(points, start, stop, padded, dtype, runner.sharding)
+    out = runner(params, protocol, numerics)
+    return jax.tree_util.tree_map(lambda a, n=stop - start: np.asarray(a)[:n], out)
+
+
+def _chunk_points(points, grid, start, stop):
+    return {name: points[name][start:stop] for name in grid.axes}
 
 
 def run_chunks(
@@ -79,15 +160,200 @@ def run_chunks(
     dtype,
     fn: Callable = classify_batch,
     on_chunk: Callable[[int, int], None] | None = None,
+    grid=None,
+    store=None,
+    process_index: int | None = None,
+    process_count: int | None = None,
+    wait: float | None = None,
+    devices: Sequence[jax.Device] | None = None,
 ) -> dict[str, np.ndarray]:
-    """Run ``fn`` over all points chunk by chunk; outputs concatenated as NumPy arrays."""
+    """Run ``fn`` over all points chunk by chunk; outputs concatenated as NumPy arrays.
+
+    - ``on_chunk(n, total)`` is called after each computed chunk; a
+      :class:`~stickslip_jax._progress.Progress` also gets ``start`` and ``finish``.
+    - ``store`` (a directory; needs ``grid``, the :class:`~stickslip_jax._grid.Grid` of
+      ``points``): stream chunks to disk and resume from it.
+    - ``process_index`` / ``process_count``: this process computes the chunks ``i`` with
+      ``i % process_count == process_index`` (default: ``jax.process_index()`` /
+      ``jax.process_count()``), then waits up to ``wait`` seconds (``None``: until
+      they are there) for the other chunks.
+    - ``devices``: the devices each chunk is split across (default all local ones).
+    """
     n_points = len(points[PARAMETER_NAMES[0]])
-    pieces: list[dict] = []
-    for start, stop in iter_chunks(n_points, chunk_size):
-        params = chunk_params(points, start, stop, chunk_size, dtype)
-        out = fn(params, protocol, numerics)
-        out = jax.tree_util.tree_map(lambda a, n=stop - start: np.asarray(a)[:n], out)
-        pieces.append(out)
+    runner = batch_runner(fn, devices)
+    padded = runner.padded_size(chunk_size)
+    if store is None:
+        if process_index is not None or process_count is not None or wait is not None:
+            raise ValueError(
+                "`process_index`, `process_count` and `wait` split a sweep between "
+                "processes through a store; give `store=` as well."
+            )
+        outputs = _Outputs(n_points)
+        for start, stop in iter_chunks(n_points, chunk_size):
+            outputs.put(
+                start,
+                _compute(runner, points, start, stop, padded, protocol, numerics, dtype),
+                "chunk",
+            )
+            if on_chunk is not None:
+                on_chunk(stop - start, n_points)
+        if isinstance(on_chunk, Progress) and "status" in (outputs.arrays or {}):
+            on_chunk.finish(f"{n_points} points: {format_counts(outputs.counts)}")
+        assert outputs.arrays is not None
+        return outputs.arrays
+    return _run_with_store(
+        points,
+        protocol,
+        numerics,
+        chunk_size=chunk_size,
+        dtype=dtype,
+        fn=fn,
+        on_chunk=on_chunk,
+        grid=grid,
+        store=store,
+        process_index=process_index,
+        process_count=process_count,
+        wait=wait,
+        runner=runner,
+        padded=padded,
+    )
+
+
+def _process_split(process_index, process_count) -> tuple[int, int]:
+    count = jax.process_count() if process_count is None else process_count
+    index = jax.process_index() if process_index is None else process_index
+    for name, v in (("process_count", count), ("process_index", index)):
+        if not (isinstance(v, int | np.integer) and not isinstance(v, bool)):
+            raise ValueError(f"`{name}` must be an integer, got {v!r}.")
+    if count < 1:
+        raise ValueError(f"`process_count` must be at least 1, got {count!r}.")
+    if not 0 <= index < count:
+        raise ValueError(
+            f"`process_index` must lie in 0 .. process_count - 1 = {count - 1}, got {index!r}."
+        )
+    return int(index), int(count)
+
+
+def _run_with_store(
+    points,
+    protocol,
+    numerics,
+    *,
+    chunk_size,
+    dtype,
+    fn,
+    on_chunk,
+    grid,
+    store,
+    process_index,
+    process_count,
+    wait,
+    runner,
+    padded,
+) -> dict[str, np.ndarray]:
+    from ._store import ChunkStore, StoreIncompleteError, sweep_config
+
+    if grid is None:
+        raise ValueError("a store needs the grid of the points (`grid=`).")
+    if fn is not classify_batch:
+        raise ValueError("stores hold classify_grid sweeps only.")
+    if wait is not None and not (isinstance(wait, int | float) and wait >= 0):
+        raise ValueError(f"`wait` must be a non-negative number of seconds or None, got {wait!r}.")
+    index, count = _process_split(process_index, process_count)
+    config = sweep_config(grid, protocol, numerics, dtype, chunk_size, "classify_grid")
+    st = ChunkStore(store, config)
+    n_points, n_chunks = st.n_points, st.n_chunks
+    sleep = float(os.environ.get(TEST_SLEEP_ENV, "0") or 0)
+    outputs = _Outputs(n_points)
+    loaded: set[int] = set()
+
+    def load(i: int) -> None:
+        start, stop = st.bounds(i)
+        piece, _ = st.load(i, _chunk_points(points, grid, start, stop))
+        outputs.put(start, piece, f"chunk file {str(st.chunk_path(i))!r}")
+        loaded.add(i)
+
+    for i in sorted(st.present()):
+        load(i)
+    mine = [i for i in range(n_chunks) if i % count == index]
+    todo = [i for i in mine if i not in loaded]
+    where = f"store {str(st.path)!r}" + (f", process {index} of {count}" if count > 1 else "")
+    logger.info(
+        "%s: %d of %d chunks already stored, %d to compute here",
+        where,
+        len(loaded),
+        n_chunks,
+        len(todo),
+    )
+    bar = on_chunk if isinstance(on_chunk, Progress) else None
+    if bar is not None:
+        mine_points = sum(st.bounds(i)[1] - st.bounds(i)[0] for i in mine)
+        done_points = mine_points - sum(st.bounds(i)[1] - st.bounds(i)[0] for i in todo)
+        if count > 1:
+            bar.label = f"{bar.label} process {index}/{count}"
+        bar.start(mine_points, initial=done_points)
+    computed = 0
+    if todo:
+        st.prepare_writes()
+    for i in todo:
+        start, stop = st.bounds(i)
+        if st.has(i):  # written meanwhile by another process
+            load(i)
+            if on_chunk is not None:
+                on_chunk(stop - start, n_points)
+            continue
+        piece = _compute(runner, points, start, stop, padded, protocol, numerics, dtype)
+        counts = dict.fromkeys(STATUS_MEANINGS, 0)
+        if "status" in piece:
+            codes = np.bincount(np.asarray(piece["status"], np.int64), minlength=len(counts))
+            counts = {STATUS_MEANINGS[c]: int(v) for c, v in enumerate(codes[: len(counts)])}
+        st.write(
+            i,
+            piece,
+            _chunk_points(points, grid, start, stop),
+            process_index=index,
+            status_counts=counts,
+        )
+        outputs.put(start, piece, f"chunk {i}")
+        loaded.add(i)
+        computed += 1
         if on_chunk is not None:
             on_chunk(stop - start, n_points)
-    return {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
+        if sleep > 0:
+            time.sleep(sleep)
+
+    # Chunks of other processes (or written meanwhile): wait for them.
+    deadline = None if wait is None else time.monotonic() + float(wait)
+    last_note = time.monotonic()
+    while True:
+        present = st.present()
+        for i in sorted(present - loaded):
+            load(i)
+        missing = sorted(set(range(n_chunks)) - loaded)
+        if not missing:
+            break
+        if count == 1:  # cannot happen unless files vanished under us
+            raise StoreIncompleteError(f"{where}: chunks {missing[:20]} disappeared.")
+        if deadline is not None and time.monotonic() >= deadline:
+            shown = ", ".join(map(str, missing[:20])) + (", ..." if len(missing) > 20 else "")
+            raise StoreIncompleteError(
+                f"{where}: this process's {len(mine)} chunks are stored ({computed} computed "
+                f"in this call), but {len(missing)} chunk(s) of other processes are still "
+                f"missing after waiting {wait} s ({shown}). Call again later, or call "
+                "classify_grid with process_count=1 (or combine_store(path)) once they "
+                "are done; process_count=1 also computes chunks whose owners died."
+            )
+        if time.monotonic() - last_note >= 60:
+            logger.info("%s: waiting for %d chunk(s) of other processes", where, len(missing))
+            last_note = time.monotonic()
+        time.sleep(POLL_INTERVAL)
+
+    summary = (
+        f"{n_points} points: {format_counts(outputs.counts)}; {computed} chunk(s) computed "
+        f"in this call, {n_chunks - computed} read from the store"
+    )
+    logger.info("%s: %s", where, summary)
+    if bar is not None:
+        bar.finish(summary)
+    assert outputs.arrays is not None
+    return outputs.arrays

@@ -44,7 +44,7 @@ def paper_axis(name: str) -> np.ndarray:
 _VALID = (
     "m1, m2, k1, k2, vstar1, vstar2, y0, t_end, t_transient, alpha, delta, perturbation, "
     "twin_components, solver, rtol, atol, max_steps, regularisation, escape_radius, dtype, "
-    "chunk_size, memory_budget, progress"
+    "chunk_size, memory_budget, progress, store, process_index, process_count, wait"
 ).split(", ")
 
 
@@ -76,6 +76,10 @@ def classify_grid(
     chunk_size: int | None = None,
     memory_budget: float = 2**30,
     progress: bool = False,
+    store=None,
+    process_index: int | None = None,
+    process_count: int | None = None,
+    wait: float | None = None,
     **unknown,
 ) -> xr.Dataset:
     r"""Classify chaotic/regular and stick-slip/slip-slip motion over a parameter grid.
@@ -125,7 +129,33 @@ def classify_grid(
     runs under ``jax.enable_x64`` accordingly).
 
     **Execution:** ``chunk_size`` points per vmapped batch (default: as many as fit
-    ``memory_budget`` bytes), ``progress`` prints points done, rate and ETA to stderr.
+    ``memory_budget`` bytes), ``progress`` prints points done, rate and ETA to stderr
+    (rewritten in place on a terminal; in a log, a line at most every 30 s) and at the
+    end the number of points per status. Each chunk is split across all local JAX
+    devices (padded to a multiple of their number); the results are the same as on one
+    device.
+
+    **Store** (long sweeps that survive a kill, a full disk or a pre-empted job):
+
+    - ``store``: a directory. Each finished chunk is written there (one netCDF file per
+      chunk, atomically) as it completes; calling again with the same arguments and
+      ``store`` computes only the missing chunks and returns a Dataset identical to an
+      uninterrupted run (except ``history``). A store written by another configuration
+      (grid, parameters, protocol, numerics, ``chunk_size`` or versions) is refused
+      with a ``StoreError`` (a ``ValueError``) naming what differs; a damaged chunk
+      file raises a ``StoreError`` naming it (delete it to recompute it); a failed
+      write (full disk, read-only directory) raises an ``OSError`` and loses nothing
+      already stored. ``combine_store(path)`` rebuilds the Dataset of a complete store
+      from the store alone; ``store_status(path)`` tells what is done.
+    - ``process_index``, ``process_count``: split one sweep between processes (hosts,
+      GPUs, batch jobs) sharing the store directory: process ``i`` computes the chunks
+      whose index is ``i`` modulo ``process_count``, then waits for the others' chunks
+      and returns the whole Dataset. Default ``jax.process_index()`` /
+      ``jax.process_count()`` (0 and 1 unless ``jax.distributed`` is initialised).
+    - ``wait``: how long [s] such a process waits for the other processes' chunks
+      (default ``None``: until they are there); after it a ``StoreIncompleteError``
+      is raised, its own chunks being stored. A later call with ``process_count=1``
+      (or ``combine_store``) assembles the result and computes anything still missing.
 
     **Returns** an ``xarray.Dataset`` with, per point and oscillator, ``amplitude`` [m],
     ``divergence``, ``chaotic`` (0/1), ``max_stick_time`` [s], ``stick_count``,
@@ -177,7 +207,17 @@ def classify_grid(
         size = chunk_size_for(grid.size, chunk_size, memory_budget)
         bar = Progress(grid.size, enabled=progress, label="classify_grid")
         outputs = run_chunks(
-            grid.points, protocol, numerics, chunk_size=size, dtype=dt, on_chunk=bar
+            grid.points,
+            protocol,
+            numerics,
+            chunk_size=size,
+            dtype=dt,
+            on_chunk=bar,
+            grid=grid,
+            store=store,
+            process_index=process_index,
+            process_count=process_count,
+            wait=wait,
         )
 
     config = {
@@ -189,9 +229,7 @@ def classify_grid(
         "alpha": float(protocol.alpha),
         "delta": float(protocol.delta),
         "perturbation": float(protocol.perturbation),
-        "twin_components": ",".join(
-            ("x1", "v1", "x2", "v2")[j] for j in numerics.twin_components
-        ),
+        "twin_components": ",".join(("x1", "v1", "x2", "v2")[j] for j in numerics.twin_components),
         "chunk_size": size,
         **numerics_config(numerics, dt),
     }

@@ -123,7 +123,9 @@ def parameter_coords(grid: Grid) -> dict[str, xr.Variable]:
         long_name, units = PARAMETER_ATTRS[name]
         coords[name] = xr.Variable((), np.float64(value), {"long_name": long_name, "units": units})
     coords["oscillator"] = xr.Variable(
-        "oscillator", np.array([1, 2], dtype=np.int32), {"long_name": "oscillator (mass) index", "units": "1"}
+        "oscillator",
+        np.array([1, 2], dtype=np.int32),
+        {"long_name": "oscillator (mass) index", "units": "1"},
     )
     return coords
 
@@ -143,7 +145,7 @@ def build_dataset(
             data_vars[name] = xr.Variable((*dims, "oscillator"), arr.reshape(*shape, 2), attrs)
         else:
             data_vars[name] = xr.Variable(dims, arr.reshape(shape), attrs)
-    for name, arr in outputs.items():
-        if name not in data_vars and name not in VARIABLE_ATTRS:
-            raise KeyError(f"output {name!r} has no CF attributes")
+    missing = set(outputs) - set(VARIABLE_ATTRS)
+    if missing:
+        raise KeyError(f"outputs {sorted(missing)} have no CF attributes")
     return xr.Dataset(data_vars, coords=parameter_coords(grid), attrs=global_attrs(title, config))

@@ -76,7 +76,7 @@ class Protocol(eqx.Module):
     - ``perturbation``: twin offset relative to ``A_i``; paper 0.005.
     """
 
-    y0: Float[Array, "4"]
+    y0: Float[Array, 4]
     t_end: Float[Array, ""]
     t_transient: Float[Array, ""]
     alpha: Float[Array, ""]

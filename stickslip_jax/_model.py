@@ -100,33 +100,33 @@ class Params(eqx.Module):
       (paper: 4, 3).
     """
 
-    v0: Float[ArrayLike, "..."]
-    T01: Float[ArrayLike, "..."]
-    T02: Float[ArrayLike, "..."]
-    m1: Float[ArrayLike, "..."] = DEFAULT_PARAMETERS["m1"]
-    m2: Float[ArrayLike, "..."] = DEFAULT_PARAMETERS["m2"]
-    k1: Float[ArrayLike, "..."] = DEFAULT_PARAMETERS["k1"]
-    k2: Float[ArrayLike, "..."] = DEFAULT_PARAMETERS["k2"]
-    vstar1: Float[ArrayLike, "..."] = DEFAULT_PARAMETERS["vstar1"]
-    vstar2: Float[ArrayLike, "..."] = DEFAULT_PARAMETERS["vstar2"]
+    v0: Float[ArrayLike, ...]
+    T01: Float[ArrayLike, ...]
+    T02: Float[ArrayLike, ...]
+    m1: Float[ArrayLike, ...] = DEFAULT_PARAMETERS["m1"]
+    m2: Float[ArrayLike, ...] = DEFAULT_PARAMETERS["m2"]
+    k1: Float[ArrayLike, ...] = DEFAULT_PARAMETERS["k1"]
+    k2: Float[ArrayLike, ...] = DEFAULT_PARAMETERS["k2"]
+    vstar1: Float[ArrayLike, ...] = DEFAULT_PARAMETERS["vstar1"]
+    vstar2: Float[ArrayLike, ...] = DEFAULT_PARAMETERS["vstar2"]
 
     @property
-    def T0(self) -> Float[Array, "2"]:
+    def T0(self) -> Float[Array, 2]:
         """``(T01, T02)`` [N]."""
         return jnp.stack([jnp.asarray(self.T01), jnp.asarray(self.T02)])
 
     @property
-    def mass(self) -> Float[Array, "2"]:
+    def mass(self) -> Float[Array, 2]:
         """``(m1, m2)`` [kg]."""
         return jnp.stack([jnp.asarray(self.m1), jnp.asarray(self.m2)])
 
     @property
-    def vstar(self) -> Float[Array, "2"]:
+    def vstar(self) -> Float[Array, 2]:
         """``(v*1, v*2)`` [m/s]."""
         return jnp.stack([jnp.asarray(self.vstar1), jnp.asarray(self.vstar2)])
 
 
-def spring_forces(params: Params, x: Float[Array, "2"]) -> Float[Array, "2"]:
+def spring_forces(params: Params, x: Float[Array, 2]) -> Float[Array, 2]:
     """Spring forces ``F_1 = -(k1 + k2) x1 + k2 x2`` and ``F_2 = k2 (x1 - x2)`` [N]."""
     k1, k2 = params.k1, params.k2
     f1 = -(k1 + k2) * x[0] + k2 * x[1]
@@ -135,8 +135,8 @@ def spring_forces(params: Params, x: Float[Array, "2"]) -> Float[Array, "2"]:
 
 
 def kinetic_friction(
-    params: Params, w: Float[Array, "2"], band: Float[ArrayLike, ""]
-) -> Float[Array, "2"]:
+    params: Params, w: Float[Array, 2], band: Float[ArrayLike, ""]
+) -> Float[Array, 2]:
     """Smoothed kinetic friction ``T0i sat(w/band) - a_i w + b_i w^3`` [N].
 
     ``sat(s) = clip(s, -1, 1)`` replaces ``sign`` inside the band ``|w| < band``: the
@@ -148,7 +148,7 @@ def kinetic_friction(
     return T0 * jnp.clip(w / band, -1.0, 1.0) - a * w + b * w**3
 
 
-def static_friction(params: Params, force: Float[Array, "2"]) -> Float[Array, "2"]:
+def static_friction(params: Params, force: Float[Array, 2]) -> Float[Array, 2]:
     """Friction on a stuck mass: it balances the spring force up to ``T0i`` [N].
 
     ``clip(-F_i, -T0i, T0i)``; the resulting acceleration
@@ -162,10 +162,10 @@ def static_friction(params: Params, force: Float[Array, "2"]) -> Float[Array, "2
 
 def vector_field(
     params: Params,
-    q: Float[Array, "4"],
-    stuck: Float[Array, "2"],
+    q: Float[Array, 4],
+    stuck: Float[Array, 2],
     band: Float[ArrayLike, ""],
-) -> Float[Array, "4"]:
+) -> Float[Array, 4]:
     """Time derivative of ``q = (x1, x1', x2, x2')`` given the stick flags.
 
     ``stuck[i] = 1`` selects the static friction law of :func:`static_friction`,

@@ -12,7 +12,7 @@ from ._batch import BYTES_PER_POINT, chunk_size_for, run_chunks
 from ._dataset import VARIABLE_ATTRS, global_attrs, parameter_coords
 from ._grid import make_grid
 from ._indicators import Numerics, Protocol, make_args, status_of
-from ._model import DEFAULT_PARAMETERS, DEFAULT_Y0, Params
+from ._model import DEFAULT_PARAMETERS, DEFAULT_Y0, Params, spring_forces
 from ._options import (
     DEFAULT_MAX_STEPS,
     check_unknown,
@@ -48,7 +48,9 @@ class _Sampler(eqx.Module):
             ts=self.ts,
         )
         q = out.ys["q"][:, 0, :]
-        stuck = out.ys["stuck"][:, 0, :] > 0.5
+        # Stuck: flagged and held (a flagged mass whose force exceeds T0i is breaking away).
+        held = jax.vmap(lambda x: jnp.abs(spring_forces(params, x)) <= params.T0)(q[:, 0::2])
+        stuck = (out.ys["stuck"][:, 0, :] > 0.5) & held
         return {
             "position": q[:, 0::2].T,
             "velocity": q[:, 1::2].T,
@@ -99,10 +101,10 @@ def simulate(
     ``v0 = 2.5, T01 = 30, T02 = 19.62``); 1-D arrays become batch dimensions.
 
     **Returns** a Dataset with dimensions ``(swept..., oscillator, time)``:
-    ``position`` x_i [m], ``velocity`` x_i' [m/s], ``stuck`` (0/1, the stick flag of
-    the mass), and per point ``status`` and ``n_steps``; ``t_transient`` (default
-    ``t_end / 2``, the paper's protocol) is an attribute: phase portraits show the
-    window after it by default.
+    ``position`` x_i [m], ``velocity`` x_i' [m/s], ``stuck`` (0/1: the mass is stuck
+    to the belt and its spring force is held, ``|F_i| <= T0i``), and per point
+    ``status`` and ``n_steps``; ``t_transient`` (default ``t_end / 2``, the paper's
+    protocol) is an attribute: phase portraits show the window after it by default.
 
     Example:
 
@@ -147,8 +149,7 @@ def simulate(
                 or ts_np[-1] > float(t_end)
             ):
                 raise ValueError(
-                    "`ts` must be a non-empty increasing 1-D array inside [0, t_end], "
-                    f"got {ts!r}."
+                    f"`ts` must be a non-empty increasing 1-D array inside [0, t_end], got {ts!r}."
                 )
         numerics = make_numerics(
             solver=solver,
@@ -202,7 +203,9 @@ def simulate(
             VARIABLE_ATTRS["status"],
         ),
         "n_steps": xr.Variable(
-            dims, outputs["n_steps"].reshape(shape), {"long_name": "accepted solver steps", "units": "1"}
+            dims,
+            outputs["n_steps"].reshape(shape),
+            {"long_name": "accepted solver steps", "units": "1"},
         ),
     }
     config = {

@@ -37,6 +37,7 @@ __all__ = [
     "ProjectedSolver",
     "WindowMonitor",
     "hermite_extrema",
+    "invalidate_fsal",
     "project_initial",
     "solve_copies",
 ]
@@ -170,7 +171,9 @@ class AbstractMonitor(eqx.Module):
 
     ``init`` builds the accumulator from the (projected) initial state; ``update`` folds
     in one accepted step ``[t0, t1]`` with its start ``y0``, its raw end ``y1_raw``
-    (before the projection) and its projected end ``y1``.
+    (before the projection) and its projected end ``y1``. The optional hook
+    ``adjust_state`` may then modify the projected end state (e.g. the renormalisation
+    of a separation in Benettin's method); by default it is the identity.
     """
 
     @abc.abstractmethod
@@ -189,6 +192,17 @@ class AbstractMonitor(eqx.Module):
         args: Args,
     ) -> PyTree[Array]:
         """The accumulator after the step ``[t0, t1]``."""
+
+    def adjust_state(
+        self, acc: PyTree[Array], t0: ArrayLike, t1: ArrayLike, y1: dict, args: Args
+    ) -> tuple[PyTree[Array], dict]:
+        """Optionally modify the projected end ``y1`` of a step (after ``update``).
+
+        Returns the (possibly updated) accumulator and end state; the default returns
+        both unchanged. A modified state invalidates the solver's FSAL cache.
+        """
+        del t0, t1, args
+        return acc, y1
 
 
 class NullMonitor(AbstractMonitor):
@@ -338,6 +352,26 @@ def _reset_fsal(inner_state, changed: Bool[ArrayLike, ""]):
     return inner_state
 
 
+def invalidate_fsal(inner_state, changed: Bool[ArrayLike, ""]):
+    """Invalidate the FSAL cache of the state *returned* by a diffrax RK step.
+
+    ``AbstractRungeKutta.step`` returns ``first_step`` as the Python bool ``False``
+    (an array only after the while loop carried it), which :func:`_reset_fsal` does not
+    recognise; this version accepts both. Used after ``AbstractMonitor.adjust_state``.
+    """
+    if (
+        isinstance(inner_state, tuple)
+        and len(inner_state) == 2
+        and (
+            isinstance(inner_state[0], bool)
+            or (isinstance(inner_state[0], jax.Array) and inner_state[0].dtype == jnp.bool_)
+        )
+    ):
+        first_step, f1 = inner_state
+        return jnp.asarray(first_step) | changed, f1
+    return inner_state
+
+
 class ProjectedSolver(diffrax.AbstractAdaptiveSolver):
     """An explicit adaptive diffrax solver followed by the sticking projection.
 
@@ -374,6 +408,12 @@ class ProjectedSolver(diffrax.AbstractAdaptiveSolver):
         changed = jnp.any(y1["q"] != y1_raw["q"]) | jnp.any(y1["stuck"] != y1_raw["stuck"])
         inner_state = _reset_fsal(inner_state, changed)
         acc = self.monitor.update(acc, t0, t1, y0, y1_raw, y1, args)
+        acc, y1_adjusted = self.monitor.adjust_state(acc, t0, t1, y1, args)
+        adjusted = jnp.any(y1_adjusted["q"] != y1["q"]) | jnp.any(
+            y1_adjusted["stuck"] != y1["stuck"]
+        )
+        inner_state = invalidate_fsal(inner_state, adjusted)
+        y1 = y1_adjusted
         return y1, y_error, dense_info, (inner_state, acc), result
 
     def func(self, terms, t0, y0, args):

@@ -173,8 +173,10 @@ class Params:
         """Kinetic friction ``T_i(w) = T0i sign - a_i w + b_i w**3`` with a given sign."""
         _check_mass(i)
         w_arr = np.asarray(w, dtype=float)
-        return self.t0[i] * np.asarray(sign, dtype=float) - self.alpha[i] * w_arr + (
-            self.beta[i] * w_arr**3
+        return (
+            self.t0[i] * np.asarray(sign, dtype=float)
+            - self.alpha[i] * w_arr
+            + (self.beta[i] * w_arr**3)
         )
 
 

@@ -1,0 +1,194 @@
+"""Shared helpers of the benchmark scripts: machine record, timers, peak RSS, tables.
+
+Not part of the library; imported by the scripts in this folder as ``_common``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+BUILD = HERE / "build"
+
+
+def cpu_model() -> str:
+    """The CPU model name from ``/proc/cpuinfo`` (or ``platform.processor()``)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def git_commit() -> str:
+    """``git rev-parse HEAD`` of the repository, with ``+dirty`` for local changes."""
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        return head + ("+dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def versions() -> dict[str, str]:
+    import importlib.metadata as md
+
+    out = {"python": platform.python_version()}
+    for name in ("jax", "jaxlib", "diffrax", "equinox", "numpy", "scipy", "stickslip_jax"):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            pass
+    return out
+
+
+def machine_info(**extra) -> dict[str, object]:
+    """What every benchmark records: machine, commit, versions, load, plus ``extra``."""
+    info: dict[str, object] = {
+        "cpu_model": cpu_model(),
+        "cores": usable_cores(),
+        "platform": platform.platform(),
+        "commit": git_commit(),
+        "load_average_1_5_15": [round(x, 2) for x in os.getloadavg()],
+        **versions(),
+    }
+    try:
+        import jax
+
+        info["jax_devices"] = [str(d) for d in jax.devices()]
+    except Exception:  # jax not importable: plain scripts (scipy, C) still run
+        pass
+    info.update(extra)
+    return info
+
+
+def print_info(info: dict[str, object], stream=None) -> None:
+    stream = sys.stdout if stream is None else stream
+    print("## machine and configuration", file=stream)
+    for k, v in info.items():
+        print(f"- {k}: {v}", file=stream)
+    print(file=stream)
+
+
+def peak_rss_mib() -> float:
+    """Peak resident set size of this process so far [MiB].
+
+    ``VmHWM`` of ``/proc/self/status`` (reset by ``exec``, unlike ``ru_maxrss``, which a
+    subprocess inherits from its parent on Linux); ``ru_maxrss`` where there is no /proc.
+    """
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def rss_mib() -> float:
+    """Current resident set size [MiB] (``VmRSS``), NaN where there is no /proc."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
+
+
+@dataclass
+class Timing:
+    """Wall and CPU (all threads of the process) seconds of each repetition."""
+
+    wall: list[float] = field(default_factory=list)
+    cpu: list[float] = field(default_factory=list)
+
+    @property
+    def median(self) -> float:
+        return statistics.median(self.wall)
+
+    @property
+    def median_cpu(self) -> float:
+        return statistics.median(self.cpu)
+
+    @property
+    def min(self) -> float:
+        return min(self.wall)
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "wall_s": self.wall,
+            "cpu_s": self.cpu,
+            "median_wall_s": self.median,
+            "median_cpu_s": self.median_cpu,
+            "min_wall_s": self.min,
+        }
+
+
+def timed(fn: Callable[[], object]) -> tuple[object, float, float]:
+    """``(result, wall seconds, CPU seconds)`` of ``fn()``; ``fn`` must be synchronous."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - w0, time.process_time() - c0
+
+
+def repeat(fn: Callable[[], object], reps: int) -> tuple[object, Timing]:
+    t = Timing()
+    out = None
+    for _ in range(reps):
+        out, w, c = timed(fn)
+        t.wall.append(w)
+        t.cpu.append(c)
+    return out, t
+
+
+def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
+    """A Markdown table."""
+
+    def fmt(x):
+        if isinstance(x, float):
+            if x != 0 and (abs(x) >= 1e5 or abs(x) < 1e-3):
+                return f"{x:.3g}"
+            return f"{x:.3f}" if abs(x) < 10 else f"{x:.1f}"
+        return str(x)
+
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    lines += ["| " + " | ".join(fmt(x) for x in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def save_json(path: str | os.PathLike | None, payload: dict) -> None:
+    if path is None:
+        return
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(payload, indent=2, default=float))
+    print(f"results written to {path}")

@@ -1,0 +1,242 @@
+"""The public API and the Dataset contract of classify_grid and simulate."""
+
+import json
+
+import diffrax
+import numpy as np
+import pytest
+import xarray as xr
+
+import stickslip_jax as ss
+
+CHUNK = 4  # one compiled chunk shape shared by the tests
+
+
+@pytest.fixture(scope="module")
+def small():
+    return ss.classify_grid(
+        v0=np.array([1.0, 2.5]), T01=np.array([0.5, 30.0]), T02=19.62, chunk_size=CHUNK
+    )
+
+
+PER_OSC = (
+    "amplitude",
+    "divergence",
+    "chaotic",
+    "max_stick_time",
+    "stick_count",
+    "stick_fraction",
+    "stick_class",
+    "brief_stick",
+)
+PER_POINT = ("hyperchaotic", "status", "n_steps")
+
+
+def test_dims_and_coords(small):
+    assert dict(small.sizes) == {"v0": 2, "T01": 2, "oscillator": 2}
+    np.testing.assert_array_equal(small.oscillator.values, [1, 2])
+    np.testing.assert_array_equal(small.v0.values, [1.0, 2.5])
+    # Scalars are scalar coordinates.
+    for name in ("T02", "m1", "m2", "k1", "k2", "vstar1", "vstar2"):
+        assert name in small.coords and small.coords[name].ndim == 0
+    assert float(small.T02) == 19.62
+    assert float(small.k1) == 11.77
+    for name in small.coords:
+        assert "long_name" in small[name].attrs and "units" in small[name].attrs, name
+
+
+def test_variables_and_attrs(small):
+    for name in PER_OSC:
+        assert small[name].dims == ("v0", "T01", "oscillator"), name
+    for name in PER_POINT:
+        assert small[name].dims == ("v0", "T01"), name
+    for name, var in small.data_vars.items():
+        assert var.attrs.get("long_name"), name
+        assert "units" in var.attrs, name
+    for name in ("chaotic", "stick_class", "status", "brief_stick", "hyperchaotic"):
+        var = small[name]
+        assert np.issubdtype(var.dtype, np.integer), name
+        values = np.asarray(var.attrs["flag_values"])
+        meanings = var.attrs["flag_meanings"].split()
+        assert len(values) == len(meanings), name
+        assert set(np.unique(var.values)) <= set(values.tolist()), name
+    assert small.status.attrs["flag_meanings"].split()[:2] == ["ok", "max_steps_reached"]
+    assert small.stick_class.attrs["flag_meanings"].split()[0] == "slip_slip"
+    assert small.amplitude.attrs["units"] == "m"
+    assert small.max_stick_time.attrs["units"] == "s"
+
+
+def test_global_attrs_are_netcdf_safe(small):
+    for key, value in small.attrs.items():
+        assert isinstance(value, str | int | float | np.ndarray | np.number), (key, value)
+        assert not isinstance(value, bool), key
+    config = json.loads(small.attrs["config_json"])
+    assert config["alpha"] == pytest.approx(1 / 3)
+    assert config["delta"] == 0.1
+    assert config["perturbation"] == 0.005
+    assert config["t_end"] == 120.0 and config["t_transient"] == 60.0
+    assert config["solver"] == "Tsit5"
+    assert config["rtol"] == 1e-8
+    assert small.attrs["source"] == f"stickslip_jax {ss.__version__}"
+    assert small.attrs["Conventions"].startswith("CF-")
+    assert "Awrejcewicz" in small.attrs["references"]
+
+
+def test_netcdf_round_trip(small, tmp_path):
+    path = tmp_path / "grid.nc"
+    small.to_netcdf(path)
+    with xr.open_dataset(path) as back:
+        back = back.load()
+    xr.testing.assert_identical(back, small)
+    for name in small.variables:
+        assert back[name].dtype == small[name].dtype, name
+
+
+def test_indicator_consistency(small):
+    ok = small.status == 0
+    assert bool(ok.all())
+    # chaotic <=> divergence > alpha; hyperchaotic <=> both chaotic.
+    assert ((small.divergence > 1 / 3) == (small.chaotic == 1)).all()
+    both = (small.chaotic.sel(oscillator=1) == 1) & (small.chaotic.sel(oscillator=2) == 1)
+    assert ((small.hyperchaotic == 1) == both).all()
+    # stick class 0 <=> no stick interval; fractions within [0, 1].
+    assert ((small.stick_class == 0) == (small.stick_count == 0)).all()
+    assert ((small.stick_fraction >= 0) & (small.stick_fraction <= 1)).all()
+    # the longest interval cannot exceed the total stuck time.
+    assert (small.max_stick_time <= small.stick_fraction * 60.0 + 1e-9).all()
+    # condition (5) as defined
+    cond = (small.v0 * small.max_stick_time > 0.1 * small.amplitude) & (small.stick_count > 0)
+    assert ((small.brief_stick == 1) == cond).all()
+
+
+def test_scalar_point_and_default_order():
+    ds = ss.classify_grid(v0=2.5, T01=30.0, T02=np.array([19.62]), chunk_size=CHUNK)
+    assert dict(ds.sizes) == {"T02": 1, "oscillator": 2}
+    assert float(ds.v0) == 2.5
+    # Order of swept dims is the canonical parameter order, whatever the call order.
+    ds2 = ss.classify_grid(
+        T02=np.array([19.62]), T01=np.array([30.0]), v0=np.array([2.5]), chunk_size=CHUNK
+    )
+    assert ds2.amplitude.dims == ("v0", "T01", "T02", "oscillator")
+    np.testing.assert_allclose(
+        ds2.amplitude.values.reshape(2), ds.amplitude.values.reshape(2), rtol=1e-12
+    )
+
+
+def test_other_parameter_as_dimension():
+    ds = ss.classify_grid(v0=2.5, T01=30.0, T02=19.62, k2=np.array([7.85, 9.0]), chunk_size=CHUNK)
+    assert ds.amplitude.dims == ("k2", "oscillator")
+    assert ds.k2.attrs["units"] == "N m-1"
+
+
+def test_simulate_contract():
+    traj = ss.simulate(v0=2.5, T01=30.0, T02=19.62, t_end=20.0, dt_save=0.05)
+    assert traj.position.dims == ("oscillator", "time")
+    assert traj.time.values[0] == 0.0 and traj.time.values[-1] == pytest.approx(20.0)
+    assert traj.attrs["t_transient"] == 10.0
+    np.testing.assert_allclose(traj.position.isel(time=0).values, [0.01, 0.01])
+    np.testing.assert_allclose(traj.velocity.isel(time=0).values, [0.5, 0.5])
+    for name in ("position", "velocity", "stuck"):
+        assert traj[name].attrs["units"]
+    # While a mass is stuck it moves with the belt.
+    stuck = traj.stuck.values == 1
+    assert stuck.any()
+    np.testing.assert_allclose(traj.velocity.values[stuck], 2.5, atol=1e-4)
+    # Batches add leading dimensions.
+    batch = ss.simulate(v0=np.array([1.0, 2.5]), T01=30.0, T02=19.62, t_end=20.0, dt_save=0.05)
+    assert batch.position.dims == ("v0", "oscillator", "time")
+    np.testing.assert_allclose(batch.position.sel(v0=2.5).values, traj.position.values, rtol=1e-10)
+
+
+def test_main_job_small(tmp_path, capsys):
+    from stickslip_jax.__main__ import main
+
+    code = main(
+        ["--v0", "1.0,2.5", "--T0", "0.5,30", "--output", str(tmp_path), "--chunk-size", str(CHUNK)]
+    )
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "points: 4 (4 ok)" in out
+    nc = tmp_path / "section_T02_19.62.nc"
+    png = tmp_path / "section_T02_19.62.png"
+    assert nc.exists() and png.exists() and png.stat().st_size > 10_000
+    with xr.open_dataset(nc) as ds:
+        assert dict(ds.sizes) == {"v0": 2, "T01": 2, "oscillator": 2}
+    code = main(
+        [
+            "--section",
+            "T01=29.43",
+            "--v0",
+            "2.5",
+            "--T0",
+            "19.62",
+            "--output",
+            str(tmp_path),
+            "--no-plot",
+            "--no-progress",
+            "--chunk-size",
+            str(CHUNK),
+        ]
+    )
+    assert code == 0
+    with xr.open_dataset(tmp_path / "section_T01_29.43.nc") as ds:
+        assert "T02" in ds.dims and float(ds.T01) == 29.43
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"m1": 0.0}, "m1"),
+        ({"m2": -1.0}, "m2"),
+        ({"k1": 0.0}, "k1"),
+        ({"k2": np.array([1.0, -2.0])}, "k2"),
+        ({"vstar1": 0.0}, "vstar1"),
+        ({"T01": -1.0}, "T01"),
+        ({"T02": np.nan}, "T02"),
+        ({"v0": -0.5}, "v0"),
+        ({"v0": np.array([1.0, np.inf])}, "v0"),
+        ({"v0": np.array([])}, "v0"),
+        ({"v0": np.ones((2, 2))}, "v0"),
+        ({"v0": np.array([1.0, 1.0])}, "v0"),
+        ({"alpha": 0.0}, "alpha"),
+        ({"alpha": 1.0}, "alpha"),
+        ({"delta": 1.5}, "delta"),
+        ({"delta": -0.1}, "delta"),
+        ({"t_transient": 0.0}, "t_transient"),
+        ({"t_transient": 120.0}, "t_transient"),
+        ({"t_end": -1.0}, "t_end"),
+        ({"perturbation": 0.5}, "perturbation"),
+        ({"perturbation": 0.0}, "perturbation"),
+        ({"y0": (0.0, 1.0)}, "y0"),
+        ({"rtol": 0.0}, "rtol"),
+        ({"max_steps": 0}, "max_steps"),
+        ({"dtype": "int32"}, "dtype"),
+        ({"solver": diffrax.Euler()}, "solver"),
+        ({"twin_components": ("x3",)}, "twin_components"),
+        ({"regularisation": 2.0}, "band"),
+        ({"chunk_size": 0}, "chunk_size"),
+        ({"not_a_parameter": 1.0}, "not_a_parameter"),
+        ({"T03": 1.0}, "T03"),
+    ],
+)
+def test_bad_input_names_the_argument(kwargs, name):
+    args = {"v0": 2.5, "T01": 30.0, "T02": 19.62, **kwargs}
+    with pytest.raises(ValueError, match=name):
+        ss.classify_grid(**args)
+
+
+def test_simulate_bad_input():
+    with pytest.raises(ValueError, match="unknown_option"):
+        ss.simulate(unknown_option=1)
+    with pytest.raises(ValueError, match="ts"):
+        ss.simulate(ts=np.array([2.0, 1.0]))
+    with pytest.raises(ValueError, match="m1"):
+        ss.simulate(m1=-1.0)
+
+
+def test_regularisation_checks():
+    with pytest.raises(ValueError, match="band"):
+        ss.Regularisation(band=0.0)
+    with pytest.raises(ValueError, match="band"):
+        ss.Regularisation(band=float("nan"))
+    assert ss.Regularisation().band == 1e-5

@@ -1,0 +1,112 @@
+"""Batching: vmapped equals one-by-one, no recompilation, float32, failure isolation."""
+
+import equinox as eqx
+import numpy as np
+import pytest
+import xarray as xr
+
+import stickslip_jax as ss
+import stickslip_jax._batch as batch_module
+
+V0 = np.array([1.0, 2.5])
+T01 = np.array([0.5, 30.0])
+FLOATS = ("amplitude", "divergence", "max_stick_time", "stick_fraction")
+INTS = ("chaotic", "stick_count", "stick_class", "brief_stick", "hyperchaotic", "status")
+
+
+def test_batched_equals_one_by_one():
+    grid = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4)
+    for v0 in V0:
+        for t01 in T01:
+            one = ss.classify_grid(v0=v0, T01=t01, T02=19.62, chunk_size=4)
+            point = grid.sel(v0=v0, T01=t01)
+            for name in FLOATS:
+                np.testing.assert_allclose(one[name].values, point[name].values, rtol=1e-10)
+            for name in INTS:
+                np.testing.assert_array_equal(one[name].values, point[name].values)
+
+
+def test_chunking_does_not_change_results():
+    a = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4)
+    b = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=3)  # padded last chunk
+    for name in FLOATS:
+        np.testing.assert_allclose(a[name].values, b[name].values, rtol=1e-10)
+    for name in INTS:
+        np.testing.assert_array_equal(a[name].values, b[name].values)
+
+
+def test_no_recompilation_across_values(monkeypatch):
+    counted = eqx.debug.assert_max_traces(batch_module.classify_point, max_traces=1)
+    monkeypatch.setattr(batch_module, "classify_point", counted)
+    # A chunk size no other test uses, so the first call below traces exactly once.
+    kwargs = {"chunk_size": 5, "T02": 19.62}
+    ss.classify_grid(v0=np.array([1.0, 2.0]), T01=np.array([10.0, 20.0]), **kwargs)
+    ss.classify_grid(v0=np.array([1.5, 3.0]), T01=np.array([5.0, 40.0]), **kwargs)
+    ss.classify_grid(
+        v0=np.array([1.5]),
+        T01=30.0,
+        alpha=0.5,
+        delta=0.2,
+        rtol=1e-7,
+        atol=1e-9,
+        t_end=80.0,
+        t_transient=30.0,
+        perturbation=0.01,
+        y0=(0.1, 0.0, 0.0, 0.0),
+        m1=3.0,
+        k2=np.array([5.0, 6.0]),
+        regularisation=2e-5,
+        **kwargs,
+    )
+
+
+def test_float32_agrees_with_float64():
+    f64 = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4)
+    f32 = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4, dtype="float32")
+    assert f32.amplitude.dtype == np.float32
+    assert (f32.status == 0).all()
+    regular = (f64.chaotic == 0).all("oscillator")
+    assert int(regular.sum()) >= 2
+    np.testing.assert_array_equal(f32.chaotic.values, f64.chaotic.values)
+    reg32 = f32.where(regular, drop=True)
+    reg64 = f64.where(regular, drop=True)
+    np.testing.assert_allclose(reg32.amplitude.values, reg64.amplitude.values, rtol=1e-2)
+    np.testing.assert_allclose(reg32.max_stick_time.values, reg64.max_stick_time.values, atol=0.02)
+    np.testing.assert_array_equal(reg32.stick_class.values, reg64.stick_class.values)
+
+
+def test_failed_point_does_not_stop_the_sweep():
+    # The frictionless point (T01 = T02 = 0) is linear and needs few steps; the others
+    # stick and slip and need thousands: a small step budget fails only those.
+    grid = {"v0": 2.5, "T01": np.array([0.0, 30.0]), "T02": np.array([0.0, 19.62])}
+    full = ss.classify_grid(**grid, chunk_size=4)
+    ds = ss.classify_grid(**grid, chunk_size=4, max_steps=2000)
+    failed = ds.status == 1
+    ok = ds.status == 0
+    assert bool(ok.sel(T01=0.0, T02=0.0))
+    assert int(failed.sum()) == 3
+    for name in FLOATS:
+        np.testing.assert_allclose(
+            ds[name].where(ok).values, full[name].where(ok).values, rtol=1e-10
+        )
+        assert np.isnan(ds[name].values[failed.values]).all()
+    assert (ds.chaotic.values[failed.values] == 0).all()
+
+
+def test_escape_is_reported():
+    ds = ss.classify_grid(v0=V0, T01=30.0, T02=19.62, chunk_size=4, escape_radius=3.0)
+    assert set(np.unique(ds.status.values)) <= {0, 3}
+    assert (ds.status == 3).any()
+
+
+@pytest.mark.parametrize("solver_name", ["Dopri5", "Dopri8"])
+def test_other_solvers_agree(solver_name):
+    import diffrax
+
+    solver = getattr(diffrax, solver_name)()
+    ref = ss.classify_grid(v0=2.5, T01=np.array([0.5, 30.0]), T02=19.62, chunk_size=4)
+    ds = ss.classify_grid(v0=2.5, T01=np.array([0.5, 30.0]), T02=19.62, chunk_size=4, solver=solver)
+    assert ds.attrs["solver"] == solver_name
+    np.testing.assert_array_equal(ds.chaotic.values, ref.chaotic.values)
+    np.testing.assert_allclose(ds.amplitude.values, ref.amplitude.values, rtol=1e-4)
+    xr.testing.assert_equal(ds.stick_class, ref.stick_class)

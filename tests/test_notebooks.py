@@ -1,0 +1,50 @@
+"""Every notebook in ``notebooks/`` runs top to bottom (at its reduced ``QUICK`` size).
+
+Each notebook reads ``STICKSLIP_NOTEBOOK_QUICK=1`` from the environment, which the kernel
+inherits from this process, and then runs a coarse grid. A cell that raises fails the test
+with the cell's traceback. New notebooks are picked up by the glob.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+nbformat = pytest.importorskip("nbformat")
+nbclient = pytest.importorskip("nbclient")
+
+NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
+NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
+CELL_TIMEOUT_S = 600
+
+# The kernel must be this interpreter (the venv with the package installed): jupyter_client
+# replaces the native kernelspec's ``python`` by ``sys.executable``; the first cell checks it.
+_CHECK_KERNEL = f"""\
+import sys
+assert sys.prefix == {sys.prefix!r}, f"kernel runs {{sys.executable}}, not {sys.executable!r}"
+import os
+assert os.environ.get("STICKSLIP_NOTEBOOK_QUICK") == "1"
+"""
+
+
+def test_notebooks_found():
+    assert NOTEBOOKS, f"no notebooks in {NOTEBOOK_DIR}"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+def test_notebook_runs(path: Path, monkeypatch: pytest.MonkeyPatch):
+    monkeypatch.setenv("STICKSLIP_NOTEBOOK_QUICK", "1")
+    nb = nbformat.read(path, as_version=4)
+    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), (
+        f"{path.name} is committed with outputs; clear them"
+    )
+    nb.cells.insert(0, nbformat.v4.new_code_cell(_CHECK_KERNEL))
+    client = nbclient.NotebookClient(
+        nb,
+        timeout=CELL_TIMEOUT_S,
+        kernel_name="python3",
+        resources={"metadata": {"path": str(NOTEBOOK_DIR)}},
+    )
+    client.execute()  # raises CellExecutionError (with the traceback) on any cell error
