@@ -58,6 +58,22 @@ def git_commit() -> str:
         return "unknown"
 
 
+def library_changes() -> str:
+    """Uncommitted changes to the package sources (they are what the benchmark ran)."""
+    try:
+        out = subprocess.run(
+            ["git", "status", "--porcelain", "--", "stickslip_jax"],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.split("\n")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    files = [line[3:] for line in out if line.strip()]
+    return ", ".join(files) if files else "none"
+
+
 def versions() -> dict[str, str]:
     import importlib.metadata as md
 
@@ -77,6 +93,7 @@ def machine_info(**extra) -> dict[str, object]:
         "cores": usable_cores(),
         "platform": platform.platform(),
         "commit": git_commit(),
+        "uncommitted_library_changes": library_changes(),
         "load_average_1_5_15": [round(x, 2) for x in os.getloadavg()],
         **versions(),
     }

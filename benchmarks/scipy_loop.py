@@ -39,10 +39,9 @@ import statistics
 import time
 from dataclasses import dataclass, field
 
+import _common as C
 import numpy as np
 from scipy.integrate import solve_ivp
-
-import _common as C
 
 RTOL = ATOL = 1e-8
 Y0 = np.array([0.01, 0.5, 0.01, 0.5])
@@ -108,8 +107,8 @@ def rhs_factory(p: P, modes: Modes):
 
 
 def terminal_events(p: P, modes: Modes):
-    """Mode-switch events of every copy and mass, with ``(copy, mass)`` tags."""
-    events = []
+    """Mode-switch events of every copy and mass, and the ``(copy, mass)`` of each."""
+    events, tags = [], []
     for c in range(modes.kind.shape[0]):
         for i in range(2):
             k = modes.kind[c, i]
@@ -122,6 +121,7 @@ def terminal_events(p: P, modes: Modes):
                 ev.direction = -1.0 if modes.sign[c, i] > 0 else 1.0
                 ev.terminal = True
                 events.append(ev)
+                tags.append((c, i))
             elif k == STUCK:
                 for s in (1.0, -1.0):
 
@@ -132,17 +132,18 @@ def terminal_events(p: P, modes: Modes):
                     ev.direction = s
                     ev.terminal = True
                     events.append(ev)
-    return events
+                    tags.append((c, i))
+    return events, tags
 
 
-def decide_modes(p: P, y: np.ndarray, modes: Modes, first: bool = False) -> bool:
-    """Re-decide every mass's mode at a switching instant; returns True when any changed.
+def decide_modes(p: P, y: np.ndarray, modes: Modes, fired=(), first: bool = False) -> None:
+    """Re-decide every mass's mode at a switching instant.
 
-    Stuck masses whose spring force exceeds T0 break away in its direction; slipping
-    masses at belt speed stick when the force can be held and otherwise slip on in the
-    direction the force pushes them. Velocities of sticking masses are set to v0.
+    A stuck mass whose break-away event fired (or whose force exceeds T0) slips in the
+    direction the force pushes it; a slipping mass at belt speed (its event fired, or
+    |w| tiny) sticks when the force can be held, with v := v0, and otherwise slips on in
+    the direction of the force.
     """
-    changed = False
     scale = W_TOL * max(1.0, abs(p.v0))
     for c in range(modes.kind.shape[0]):
         F = p.forces(y[4 * c], y[4 * c + 2])
@@ -150,29 +151,23 @@ def decide_modes(p: P, y: np.ndarray, modes: Modes, first: bool = False) -> bool
             if p.T0[i] == 0:
                 modes.kind[c, i] = FREE
                 continue
-            v = y[4 * c + 2 * i + 1]
-            w = p.v0 - v
+            w = p.v0 - y[4 * c + 2 * i + 1]
             held = abs(F[i]) <= p.T0[i]
+            push = -1.0 if F[i] > 0 else 1.0  # sign of w once the force drives the mass
             if modes.kind[c, i] == STUCK and not first:
-                if not held:
+                if (c, i) in fired or not held:
                     modes.kind[c, i] = SLIP
-                    modes.sign[c, i] = -1.0 if F[i] > 0 else 1.0
-                    changed = True
-            elif abs(w) <= scale:
+                    modes.sign[c, i] = push
+            elif (c, i) in fired or abs(w) <= scale:
                 if held:
-                    if modes.kind[c, i] != STUCK:
-                        changed = True
                     modes.kind[c, i] = STUCK
                     y[4 * c + 2 * i + 1] = p.v0
                 else:
-                    new = -1.0 if F[i] > 0 else 1.0
-                    changed |= modes.kind[c, i] != SLIP or modes.sign[c, i] != new
                     modes.kind[c, i] = SLIP
-                    modes.sign[c, i] = new
-            elif first or modes.kind[c, i] != SLIP:
+                    modes.sign[c, i] = push
+            elif first:
                 modes.kind[c, i] = SLIP
                 modes.sign[c, i] = 1.0 if w > 0 else -1.0
-    return changed
 
 
 @dataclass
@@ -209,7 +204,7 @@ def solve(p: P, y0: np.ndarray, *, pair: bool, t_end: float, t_window: float, me
 
     while t < t_end:
         t_stop = t_window if t < t_window else t_end
-        events = terminal_events(p, modes)
+        events, tags = terminal_events(p, modes)
         n_term = len(events)
         # Non-terminal extremum events: v_i = 0 (nominal), v_i - v~_i = 0 (pair).
         for i in range(2):
@@ -247,7 +242,8 @@ def solve(p: P, y0: np.ndarray, *, pair: bool, t_end: float, t_window: float, me
         t = t_new
         if sol.status == 1:  # a terminal event: re-decide the modes
             before = modes.kind[0].copy()
-            decide_modes(p, y, modes)
+            fired = {tags[k] for k in range(n_term) if len(sol.t_events[k])}
+            decide_modes(p, y, modes, fired)
             for i in range(2):
                 if before[i] != STUCK and modes.kind[0, i] == STUCK:
                     start[i] = t
@@ -263,8 +259,18 @@ def solve(p: P, y0: np.ndarray, *, pair: bool, t_end: float, t_window: float, me
     return res
 
 
-def classify_point(v0, T01, T02, *, t_end=120.0, t_window=60.0, method="RK45",
-                   alpha=1 / 3, delta=0.1, perturbation=0.005) -> dict:
+def classify_point(
+    v0,
+    T01,
+    T02,
+    *,
+    t_end=120.0,
+    t_window=60.0,
+    method="RK45",
+    alpha=1 / 3,
+    delta=0.1,
+    perturbation=0.005,
+) -> dict:
     """The paper's indicators for one point, as ``classify_grid`` defines them."""
     p = P(v0=float(v0), T0=(float(T01), float(T02)))
     nom = solve(p, Y0, pair=False, t_end=t_end, t_window=t_window, method=method)
@@ -272,8 +278,14 @@ def classify_point(v0, T01, T02, *, t_end=120.0, t_window=60.0, method="RK45",
     shift = np.zeros(4)
     shift[[0, 2]] = perturbation * amp
     shift[~np.isfinite(shift)] = 0
-    twin = solve(p, np.concatenate([Y0, Y0 + shift]), pair=True, t_end=t_end,
-                 t_window=t_window, method=method)
+    twin = solve(
+        p,
+        np.concatenate([Y0, Y0 + shift]),
+        pair=True,
+        t_end=t_end,
+        t_window=t_window,
+        method=method,
+    )
     div = np.where(amp > 0, twin.divergence / np.where(amp > 0, amp, 1), np.inf)
     longest, count, total = np.zeros(2), np.zeros(2, int), np.zeros(2)
     for i in range(2):
@@ -314,10 +326,14 @@ def smooth_probe(v0=2.5, T01=30.0, T02=19.62, span=5.0, band=1e-5, method="RK45"
     t0 = time.perf_counter()
     sol = solve_ivp(rhs, (0.0, span), Y0, method=method, rtol=RTOL, atol=ATOL)
     wall = time.perf_counter() - t0
-    return {"span_s": span, "wall_s": wall, "n_steps": len(sol.t) - 1, "nfev": int(sol.nfev),
-            "status": int(sol.status),
-            "extrapolated_point_s": wall / span * (120.0 + 120.0 * 2),  # nominal + 2 copies
-            }
+    return {
+        "span_s": span,
+        "wall_s": wall,
+        "n_steps": len(sol.t) - 1,
+        "nfev": int(sol.nfev),
+        "status": int(sol.status),
+        "extrapolated_point_s": wall / span * (120.0 + 120.0 * 2),  # nominal + 2 copies
+    }
 
 
 def section_points():
@@ -333,9 +349,11 @@ def jax_section_per_point(args):
     if args.section_json:
         with open(args.section_json) as f:
             main = json.load(f)["main"]
-        return main["steady"]["median_wall_s"] / main["points"], main["steady"][
-            "median_cpu_s"
-        ] / main["points"], f"from {args.section_json}"
+        return (
+            main["steady"]["median_wall_s"] / main["points"],
+            main["steady"]["median_cpu_s"] / main["points"],
+            f"from {args.section_json}",
+        )
     import stickslip_jax as ss
 
     kw = {"t_end": 30.0, "t_transient": 15.0} if args.quick else {}
@@ -346,89 +364,163 @@ def jax_section_per_point(args):
         walls.append(w)
         cpus.append(c)
     n = ds.n_steps.size
-    return statistics.median(walls) / n, statistics.median(cpus) / n, (
-        f"measured here, median of {args.jax_reps}"
+    return (
+        statistics.median(walls) / n,
+        statistics.median(cpus) / n,
+        (f"measured here, median of {args.jax_reps}"),
     )
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--points", type=int, default=16, help="random section points to time")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--method", default="RK45", choices=["RK45", "DOP853"])
     ap.add_argument("--quick", action="store_true", help="3 points, t_end = 30 (smoke test)")
-    ap.add_argument("--section-json", default=None,
-                    help="take classify_grid's per-point time from section.py's JSON")
+    ap.add_argument(
+        "--section-json",
+        default=None,
+        help="take classify_grid's per-point time from section.py's JSON",
+    )
     ap.add_argument("--no-jax", action="store_true", help="do not time classify_grid")
     ap.add_argument("--jax-reps", type=int, default=3)
-    ap.add_argument("--compare", default=None,
-                    help="section.py --save-dataset .npz to compare the indicators with")
-    ap.add_argument("--smooth-probe", type=float, default=2.0,
-                    help="span [s] of the smoothed-friction probe (0: skip)")
+    ap.add_argument(
+        "--compare",
+        default=None,
+        help="section.py --save-dataset .npz to compare the indicators with",
+    )
+    ap.add_argument(
+        "--smooth-probe",
+        type=float,
+        default=2.0,
+        help="span [s] of the smoothed-friction probe (0: skip)",
+    )
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     n_points = 3 if args.quick else args.points
     t_end, t_window = (30.0, 15.0) if args.quick else (120.0, 60.0)
 
-    info = C.machine_info(benchmark="scipy_loop", method=args.method, rtol=RTOL, atol=ATOL,
-                          dtype="float64", formulation="event-driven (exact sticking)",
-                          protocol={"t_end": t_end, "t_transient": t_window})
+    info = C.machine_info(
+        benchmark="scipy_loop",
+        method=args.method,
+        rtol=RTOL,
+        atol=ATOL,
+        dtype="float64",
+        formulation="event-driven (exact sticking)",
+        protocol={"t_end": t_end, "t_transient": t_window},
+    )
     C.print_info(info)
     V, T = section_points()
     rng = np.random.default_rng(args.seed)
     idx = np.sort(rng.choice(V.size, size=n_points, replace=False))
     rows, recs, walls, cpus = [], [], [], []
     for k in idx:
-        r, w, c = C.timed(lambda k=k: classify_point(V[k], T[k], 19.62, t_end=t_end,
-                                                     t_window=t_window, method=args.method))
+        r, w, c = C.timed(
+            lambda k=k: classify_point(
+                V[k], T[k], 19.62, t_end=t_end, t_window=t_window, method=args.method
+            )
+        )
         walls.append(w)
         cpus.append(c)
-        recs.append({"index": int(k), "v0": float(V[k]), "T01": float(T[k]), "wall_s": w,
-                     "cpu_s": c, **{kk: np.asarray(vv).tolist() for kk, vv in r.items()}})
-        rows.append([V[k], T[k], r["status"], r["n_steps"], r["n_segments"],
-                     f"{r['amplitude'][0]:.4f}, {r['amplitude'][1]:.4f}",
-                     f"{r['chaotic'][0]}{r['chaotic'][1]}", w])
+        recs.append(
+            {
+                "index": int(k),
+                "v0": float(V[k]),
+                "T01": float(T[k]),
+                "wall_s": w,
+                "cpu_s": c,
+                **{kk: np.asarray(vv).tolist() for kk, vv in r.items()},
+            }
+        )
+        rows.append(
+            [
+                V[k],
+                T[k],
+                r["status"],
+                r["n_steps"],
+                r["n_segments"],
+                f"{r['amplitude'][0]:.4f}, {r['amplitude'][1]:.4f}",
+                f"{r['chaotic'][0]}{r['chaotic'][1]}",
+                w,
+            ]
+        )
         print(f"  point v0={V[k]:.1f} T01={T[k]:.0f}: {w:.2f} s", flush=True)
     print(f"## scipy solve_ivp loop ({args.method}, event-driven), {n_points} random points")
-    print(C.table(["v0", "T01", "status", "steps (2 solves)", "segments", "A1, A2",
-                   "chaotic 1,2", "time [s]"], rows))
+    print(
+        C.table(
+            [
+                "v0",
+                "T01",
+                "status",
+                "steps (2 solves)",
+                "segments",
+                "A1, A2",
+                "chaotic 1,2",
+                "time [s]",
+            ],
+            rows,
+        )
+    )
     per_point = float(np.mean(walls))
     per_point_cpu = float(np.mean(cpus))
-    out = {"info": info, "points": recs, "per_point_wall_s": per_point,
-           "per_point_cpu_s": per_point_cpu, "median_point_wall_s": float(np.median(walls))}
-    summary = [["scipy per point, mean [s] (wall / CPU)", f"{per_point:.3f} / {per_point_cpu:.3f}"],
-               ["scipy per point, median [s]", float(np.median(walls))],
-               ["scipy: projected section (2040 points) [s]", per_point * 2040]]
+    out = {
+        "info": info,
+        "points": recs,
+        "per_point_wall_s": per_point,
+        "per_point_cpu_s": per_point_cpu,
+        "median_point_wall_s": float(np.median(walls)),
+    }
+    summary = [
+        ["scipy per point, mean [s] (wall / CPU)", f"{per_point:.3f} / {per_point_cpu:.3f}"],
+        ["scipy per point, median [s]", float(np.median(walls))],
+        ["scipy: projected section (2040 points) [s]", per_point * 2040],
+    ]
     if args.smooth_probe > 0 and not args.quick:
         sp = smooth_probe(span=args.smooth_probe, method=args.method)
         out["smooth_probe"] = sp
-        summary.append([f"smoothed-friction probe: steps in {sp['span_s']:.0f} s of one solve",
-                        sp["n_steps"]])
-        summary.append(["smoothed-friction probe: projected per point [s]",
-                        sp["extrapolated_point_s"]])
+        summary.append(
+            [f"smoothed-friction probe: steps in {sp['span_s']:.0f} s of one solve", sp["n_steps"]]
+        )
+        summary.append(
+            ["smoothed-friction probe: projected per point [s]", sp["extrapolated_point_s"]]
+        )
     if not args.no_jax:
         jw, jc, src = jax_section_per_point(args)
         out["jax_per_point_wall_s"], out["jax_per_point_cpu_s"] = jw, jc
         out["speedup_wall"], out["speedup_cpu"] = per_point / jw, per_point_cpu / jc
-        summary += [[f"classify_grid per point on the section [ms] ({src}) (wall / CPU)",
-                     f"{1e3 * jw:.2f} / {1e3 * jc:.2f}"],
-                    ["speed-up per point, wall (CPU)",
-                     f"{per_point / jw:.0f}x ({per_point_cpu / jc:.0f}x)"]]
+        summary += [
+            [
+                f"classify_grid per point on the section [ms] ({src}) (wall / CPU)",
+                f"{1e3 * jw:.2f} / {1e3 * jc:.2f}",
+            ],
+            [
+                "speed-up per point, wall (CPU)",
+                f"{per_point / jw:.0f}x ({per_point_cpu / jc:.0f}x)",
+            ],
+        ]
     if args.compare:
         d = np.load(args.compare)
-        flat = lambda a: a.reshape(-1, *a.shape[2:])  # noqa: E731
+        flat = lambda a: a.reshape(-1, *a.shape[2:])
         ch, amp, st = flat(d["chaotic"]), flat(d["amplitude"]), flat(d["status"])
         agree = [bool(np.all(ch[r["index"]] == np.asarray(r["chaotic"]))) for r in recs]
         regular = [not any(r["chaotic"]) and not any(ch[r["index"]]) for r in recs]
-        rel = [float(np.max(np.abs(np.asarray(r["amplitude"]) / amp[r["index"]] - 1)))
-               for r, reg in zip(recs, regular, strict=True) if reg and st[r["index"]] == 0]
-        out["compare"] = {"chaotic_flags_equal": int(sum(agree)), "points": len(recs),
-                          "regular_points": int(sum(regular)),
-                          "max_rel_amplitude_diff_regular": max(rel) if rel else math.nan}
-        summary += [["chaotic flags equal to classify_grid", f"{sum(agree)}/{len(recs)}"],
-                    ["max rel. amplitude difference, regular points",
-                     max(rel) if rel else "n/a"]]
+        rel = [
+            float(np.max(np.abs(np.asarray(r["amplitude"]) / amp[r["index"]] - 1)))
+            for r, reg in zip(recs, regular, strict=True)
+            if reg and st[r["index"]] == 0
+        ]
+        out["compare"] = {
+            "chaotic_flags_equal": int(sum(agree)),
+            "points": len(recs),
+            "regular_points": int(sum(regular)),
+            "max_rel_amplitude_diff_regular": max(rel) if rel else math.nan,
+        }
+        summary += [
+            ["chaotic flags equal to classify_grid", f"{sum(agree)}/{len(recs)}"],
+            ["max rel. amplitude difference, regular points", max(rel) if rel else "n/a"],
+        ]
     print()
     print(C.table(["quantity", "value"], summary))
     C.save_json(args.json, out)

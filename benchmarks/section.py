@@ -42,9 +42,8 @@ import subprocess
 import sys
 import time
 
-import numpy as np
-
 import _common as C
+import numpy as np
 
 QUICK_V0 = 8
 QUICK_T01 = 8
@@ -144,6 +143,7 @@ class Engine:
 
     def __init__(self, quick: bool, dtype="float64"):
         import jax
+
         import stickslip_jax as ss
         from stickslip_jax import _grid, _options
 
@@ -274,18 +274,28 @@ def part_main(args, log: CompileLog, traces: TraceCounter) -> dict:
         [f"steady run, median of {args.reps} [s] (wall)", steady.median],
         ["steady runs, all [s]", ", ".join(f"{x:.2f}" for x in steady.wall)],
         ["steady run, median CPU time, all threads [s]", steady.median_cpu],
-        ["compile = first - median [s] (wall / CPU)",
-         f"{w_first - steady.median:.1f} / {c_first - steady.median_cpu:.1f}"],
+        [
+            "compile = first - median [s] (wall / CPU)",
+            f"{w_first - steady.median:.1f} / {c_first - steady.median_cpu:.1f}",
+        ],
         ["JAX trace+lower+XLA compile, first call [s]", first["compile_s"]],
-        ["XLA compilations, first call / steady runs", f"{first['backend_compiles']} / "
-         f"{again['backend_compiles']}"],
-        ["classify_point traces, first call / steady runs",
-         f"{n_traces_first} / {n_traces_steady}"],
+        [
+            "XLA compilations, first call / steady runs",
+            f"{first['backend_compiles']} / {again['backend_compiles']}",
+        ],
+        [
+            "classify_point traces, first call / steady runs",
+            f"{n_traces_first} / {n_traces_steady}",
+        ],
         ["per point [ms]", 1e3 * steady.median / n.size],
-        ["n_steps per point: mean / median / min / max",
-         f"{stats['mean']:.0f} / {stats['median']:.0f} / {stats['min']:.0f} / {stats['max']:.0f}"],
-        ["lane utilisation mean(n)/max(n): per chunk / aggregate",
-         f"{util['mean_chunk']:.3f} / {util['aggregate']:.3f}"],
+        [
+            "n_steps per point: mean / median / min / max",
+            f"{stats['mean']:.0f} / {stats['median']:.0f} / {stats['min']:.0f} / {stats['max']:.0f}",
+        ],
+        [
+            "lane utilisation mean(n)/max(n): per chunk / aggregate",
+            f"{util['mean_chunk']:.3f} / {util['aggregate']:.3f}",
+        ],
         ["status counts (ok, max_steps, nonfinite, escaped, error)", status],
         ["peak RSS of this process so far [MiB]", C.peak_rss_mib()],
     ]
@@ -303,6 +313,8 @@ def part_main(args, log: CompileLog, traces: TraceCounter) -> dict:
             max_stick_time=ds.max_stick_time.values,
             stick_count=ds.stick_count.values,
             stick_fraction=ds.stick_fraction.values,
+            stick_class=ds.stick_class.values,
+            brief_stick=ds.brief_stick.values,
             status=ds.status.values,
         )
         print(f"dataset arrays saved to {args.save_dataset}")
@@ -314,7 +326,9 @@ def part_chunks(args, log: CompileLog) -> list[dict]:
     out, rows = [], []
     for cs in args.chunk_sizes:
         mark = log.mark()
-        _, w_first, _ = C.timed(lambda cs=cs: run_classify(args.quick, chunk_size=cs, dtype=args.dtype))
+        _, w_first, _ = C.timed(
+            lambda cs=cs: run_classify(args.quick, chunk_size=cs, dtype=args.dtype)
+        )
         comp = log.since(mark)
         ds, t = C.repeat(
             lambda cs=cs: run_classify(args.quick, chunk_size=cs, dtype=args.dtype), args.chunk_reps
@@ -330,11 +344,33 @@ def part_chunks(args, log: CompileLog) -> list[dict]:
             "lane_utilisation": util,
         }
         out.append(rec)
-        rows.append([cs_eff, util["chunks"], w_first, comp["compile_s"], t.median, t.median_cpu,
-                     util["mean_chunk"], util["aggregate"]])
-    print(C.table(["chunk size", "chunks", "first call [s]", "JAX compile [s]",
-                   f"steady median of {args.chunk_reps} [s]", "CPU [s]",
-                   "util. per chunk", "util. aggregate"], rows))
+        rows.append(
+            [
+                cs_eff,
+                util["chunks"],
+                w_first,
+                comp["compile_s"],
+                t.median,
+                t.median_cpu,
+                util["mean_chunk"],
+                util["aggregate"],
+            ]
+        )
+    print(
+        C.table(
+            [
+                "chunk size",
+                "chunks",
+                "first call [s]",
+                "JAX compile [s]",
+                f"steady median of {args.chunk_reps} [s]",
+                "CPU [s]",
+                "util. per chunk",
+                "util. aggregate",
+            ],
+            rows,
+        )
+    )
     print()
     return out
 
@@ -358,11 +394,28 @@ def part_ordering(args) -> list[dict]:
             orders[name] = (order, t)
         for name, (order, t) in orders.items():
             util = lane_utilisation(n[order], cs)
-            out.append({"chunk_size": cs, "ordering": name, "steady": t.as_dict(),
-                        "lane_utilisation": util})
+            out.append(
+                {
+                    "chunk_size": cs,
+                    "ordering": name,
+                    "steady": t.as_dict(),
+                    "lane_utilisation": util,
+                }
+            )
             rows.append([cs, name, t.median, t.median_cpu, util["mean_chunk"], util["aggregate"]])
-    print(C.table(["chunk size", "ordering", f"median of {args.chunk_reps} [s]", "CPU [s]",
-                   "util. per chunk", "util. aggregate"], rows))
+    print(
+        C.table(
+            [
+                "chunk size",
+                "ordering",
+                f"median of {args.chunk_reps} [s]",
+                "CPU [s]",
+                "util. per chunk",
+                "util. aggregate",
+            ],
+            rows,
+        )
+    )
     print()
     return out
 
@@ -370,22 +423,26 @@ def part_ordering(args) -> list[dict]:
 def rss_child(args) -> None:
     """Entry of the ``--rss`` subprocesses: one run, then print peak RSS as JSON."""
     import jax  # noqa: F401
+
     import stickslip_jax  # noqa: F401
 
     base = C.peak_rss_mib()
     t0 = time.perf_counter()
-    ds = run_classify(args.quick, chunk_size=args.chunk_size, dtype=args.dtype,
-                      t_end=args.t_end)
+    ds = run_classify(args.quick, chunk_size=args.chunk_size, dtype=args.dtype, t_end=args.t_end)
     wall = time.perf_counter() - t0
-    print(json.dumps({
-        "t_end": args.t_end,
-        "chunk_size": int(ds.attrs["chunk_size"]),
-        "points": int(ds.n_steps.size),
-        "rss_after_import_mib": base,
-        "peak_rss_mib": C.peak_rss_mib(),
-        "wall_s": wall,
-        "mean_n_steps": float(ds.n_steps.values.mean()),
-    }))
+    print(
+        json.dumps(
+            {
+                "t_end": args.t_end,
+                "chunk_size": int(ds.attrs["chunk_size"]),
+                "points": int(ds.n_steps.size),
+                "rss_after_import_mib": base,
+                "peak_rss_mib": C.peak_rss_mib(),
+                "wall_s": wall,
+                "mean_n_steps": float(ds.n_steps.values.mean()),
+            }
+        )
+    )
 
 
 def part_rss(args) -> list[dict]:
@@ -395,33 +452,76 @@ def part_rss(args) -> list[dict]:
     cases += [(base_t, cs) for cs in args.chunk_sizes if cs != args.rss_chunk]
     out, rows = [], []
     for t_end, cs in cases:
-        cmd = [sys.executable, __file__, "--rss-child", "--t-end", str(t_end),
-               "--chunk-size", str(cs), "--dtype", args.dtype]
+        cmd = [
+            sys.executable,
+            __file__,
+            "--rss-child",
+            "--t-end",
+            str(t_end),
+            "--chunk-size",
+            str(cs),
+            "--dtype",
+            args.dtype,
+        ]
         if args.quick:
             cmd.append("--quick")
         proc = subprocess.run(cmd, capture_output=True, text=True, check=True)
         rec = json.loads(proc.stdout.strip().splitlines()[-1])
         out.append(rec)
-        rows.append([rec["t_end"], rec["chunk_size"], rec["points"], rec["mean_n_steps"],
-                     rec["rss_after_import_mib"], rec["peak_rss_mib"], rec["wall_s"]])
-    print(C.table(["t_end [s]", "chunk size", "points", "mean n_steps", "RSS after import [MiB]",
-                   "peak RSS [MiB]", "wall [s]"], rows))
+        rows.append(
+            [
+                rec["t_end"],
+                rec["chunk_size"],
+                rec["points"],
+                rec["mean_n_steps"],
+                rec["rss_after_import_mib"],
+                rec["peak_rss_mib"],
+                rec["wall_s"],
+            ]
+        )
+    print(
+        C.table(
+            [
+                "t_end [s]",
+                "chunk size",
+                "points",
+                "mean n_steps",
+                "RSS after import [MiB]",
+                "peak RSS [MiB]",
+                "wall [s]",
+            ],
+            rows,
+        )
+    )
     print()
     return out
 
 
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--quick", action="store_true", help="8 x 8 sample, t_end = 30 (smoke test)")
     p.add_argument("--reps", type=int, default=3, help="steady runs of the main measurement")
     p.add_argument("--chunk-reps", type=int, default=1, help="steady runs per chunk/ordering row")
-    p.add_argument("--chunk-sizes", type=lambda s: [int(x) for x in s.split(",")],
-                   default=None, help="default 64,256,1024,2040 (quick: 16,64)")
-    p.add_argument("--order-chunk-sizes", type=lambda s: [int(x) for x in s.split(",")],
-                   default=None, help="default 64,256 (quick: 16)")
+    p.add_argument(
+        "--chunk-sizes",
+        type=lambda s: [int(x) for x in s.split(",")],
+        default=None,
+        help="default 64,256,1024,2040 (quick: 16,64)",
+    )
+    p.add_argument(
+        "--order-chunk-sizes",
+        type=lambda s: [int(x) for x in s.split(",")],
+        default=None,
+        help="default 64,256 (quick: 16)",
+    )
     p.add_argument("--rss-chunk", type=int, default=None, help="chunk size of the horizon test")
-    p.add_argument("--only", default="main,chunks,ordering,rss",
-                   help="comma-separated parts: main, chunks, ordering, rss")
+    p.add_argument(
+        "--only",
+        default="main,chunks,ordering,rss",
+        help="comma-separated parts: main, chunks, ordering, rss",
+    )
     p.add_argument("--dtype", default="float64", choices=["float64", "float32"])
     p.add_argument("--json", default=None, help="write all results to this JSON file")
     p.add_argument("--save-dataset", default=None, help="save the main Dataset arrays (.npz)")
@@ -450,7 +550,8 @@ def main(argv=None) -> None:
         band=DEFAULT_BAND[args.dtype],
         solver="Tsit5 + sticking projection, PIDController(pcoeff=0, icoeff=1)",
         protocol=protocol_kwargs(args.quick),
-        grid="quick 8x8 sample of the section" if args.quick
+        grid="quick 8x8 sample of the section"
+        if args.quick
         else "section T02=19.62, v0=0.1..4.0 x T01=0..50 (2040 points)",
     )
     C.print_info(info)

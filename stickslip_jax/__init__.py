@@ -8,6 +8,19 @@ friction*, Nonlinear Dynamics 42 (2005).
 
 import importlib.metadata
 
+from ._agreement import (
+    Agreement as Agreement,
+    indicator_agreement as indicator_agreement,
+)
+from ._chaos import (
+    INDICATOR_NAMES as INDICATOR_NAMES,
+    LyapunovExponent as LyapunovExponent,
+    OrbitTest as OrbitTest,
+    TwinTest as TwinTest,
+    ZeroOneTest as ZeroOneTest,
+    lyapunov_exponent as lyapunov_exponent,
+    zero_one_test as zero_one_test,
+)
 from ._classify import (
     PAPER_SECTION_T01 as PAPER_SECTION_T01,
     PAPER_SECTION_T02 as PAPER_SECTION_T02,

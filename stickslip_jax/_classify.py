@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import numpy as np
 import xarray as xr
 
 from ._batch import chunk_size_for, run_chunks
+from ._chaos import indicators_config, resolve_indicators
 from ._dataset import build_dataset
 from ._grid import make_grid
 from ._model import DEFAULT_PARAMETERS, DEFAULT_Y0
@@ -44,7 +47,8 @@ def paper_axis(name: str) -> np.ndarray:
 _VALID = (
     "m1, m2, k1, k2, vstar1, vstar2, y0, t_end, t_transient, alpha, delta, perturbation, "
     "twin_components, solver, rtol, atol, max_steps, regularisation, escape_radius, dtype, "
-    "chunk_size, memory_budget, progress, store, process_index, process_count, wait"
+    "chunk_size, memory_budget, progress, store, process_index, process_count, wait, "
+    "indicators"
 ).split(", ")
 
 
@@ -80,6 +84,7 @@ def classify_grid(
     process_index: int | None = None,
     process_count: int | None = None,
     wait: float | None = None,
+    indicators=("twin",),
     **unknown,
 ) -> xr.Dataset:
     r"""Classify chaotic/regular and stick-slip/slip-slip motion over a parameter grid.
@@ -119,6 +124,25 @@ def classify_grid(
     **Protocol:** ``y0`` (default ``(0.01, 0.5, 0.01, 0.5)``), ``t_end = 120`` s,
     ``t_transient = 60`` s, ``alpha = 1/3``, ``delta = 0.1``, ``perturbation = 0.005``,
     ``twin_components = ("x1", "x2")`` (names from ``("x1", "v1", "x2", "v2")``).
+
+    **Indicators:** ``indicators`` selects the chaos indicators, as names or as
+    instances carrying options (see their docstrings); default ``("twin",)``, the
+    paper's test alone. All are computed in the same vmapped batch:
+
+    - ``"twin"`` (:class:`~stickslip_jax.TwinTest`): the paper's test above.
+    - ``"lyapunov"`` (:class:`~stickslip_jax.LyapunovExponent`): Benettin's largest
+      Lyapunov exponent on the same non-smooth flow, ``lyapunov`` [s-1] per point
+      (default over the same window, tolerances ``1e-10``).
+    - ``"orbit"`` (:class:`~stickslip_jax.OrbitTest`): our phase-aware twin test, the
+      twin's divergence from the nominal orbit up to a phase shift,
+      ``orbit_divergence`` and ``orbit_chaotic`` (``> alpha``) per oscillator,
+      ``orbit_phase_shift`` [s] per point.
+    - ``"zero_one"`` (:class:`~stickslip_jax.ZeroOneTest`): the 0-1 test for chaos on
+      ``x_i`` sampled every 2 s over 1000 s after the transient, ``zero_one`` (K) per
+      oscillator.
+
+    Without ``"twin"``, ``divergence``, ``chaotic`` and ``hyperchaotic`` are left out.
+    :func:`~stickslip_jax.indicator_agreement` tabulates how the indicators agree.
 
     **Numerics:** ``solver`` (an explicit adaptive diffrax RK solver, default
     ``diffrax.Tsit5()``), ``rtol``, ``atol`` (default ``1e-8`` in float64, ``1e-6`` in
@@ -204,6 +228,13 @@ def classify_grid(
             twin_components=twin_components,
             dtype=dt,
         )
+        resolved = resolve_indicators(
+            indicators,
+            t_transient=float(protocol.t_transient),
+            t_end=float(protocol.t_end),
+            dtype=dt,
+        )
+        numerics = dataclasses.replace(numerics, indicators=resolved)
         size = chunk_size_for(grid.size, chunk_size, memory_budget)
         bar = Progress(grid.size, enabled=progress, label="classify_grid")
         outputs = run_chunks(
@@ -232,5 +263,6 @@ def classify_grid(
         "twin_components": ",".join(("x1", "v1", "x2", "v2")[j] for j in numerics.twin_components),
         "chunk_size": size,
         **numerics_config(numerics, dt),
+        **indicators_config(numerics.indicators),
     }
     return build_dataset(grid, outputs, config, title="stickslip_jax classify_grid")

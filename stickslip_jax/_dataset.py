@@ -74,6 +74,30 @@ VARIABLE_ATTRS: dict[str, dict] = {
     },
     "status": {"long_name": "solver status of the point", "units": "1", **_flags(STATUS_MEANINGS)},
     "n_steps": {"long_name": "accepted solver steps, both solves", "units": "1"},
+    # Further indicators (stickslip_jax._chaos), present when selected in `indicators`.
+    "lyapunov": {
+        "long_name": "largest Lyapunov exponent (Benettin, renormalised separation)",
+        "units": "s-1",
+    },
+    "orbit_divergence": {
+        "long_name": "phase-aware twin divergence min_tau max |x_i(t + tau) - x~_i(t)| / A_i",
+        "units": "1",
+    },
+    "orbit_chaotic": {
+        "long_name": "chaotic by the phase-aware twin test (orbit_divergence > alpha)",
+        "units": "1",
+        **_flags(("regular", "chaotic")),
+    },
+    "orbit_phase_shift": {
+        "long_name": "phase shift tau of the best alignment, x~(t) ~ x(t + tau)",
+        "units": "s",
+    },
+    "zero_one": {
+        "long_name": "0-1 test for chaos K of x_i (Gottwald-Melbourne, correlation method)",
+        "units": "1",
+        "valid_min": 0.0,
+        "valid_max": 1.0,
+    },
 }
 
 PER_OSCILLATOR = (
@@ -85,6 +109,9 @@ PER_OSCILLATOR = (
     "stick_fraction",
     "stick_class",
     "brief_stick",
+    "orbit_divergence",
+    "orbit_chaotic",
+    "zero_one",
 )
 
 

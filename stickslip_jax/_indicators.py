@@ -10,6 +10,11 @@ Two solves per point (paper, sections 3-5):
 
 Then ``D_i = max|x_i - x~_i| / A_i``, chaotic when ``D_i > alpha`` (eq. (6)), the
 stick classes and condition (5) ``v0 max dt_st,i > delta A_i``.
+
+Further indicators (``Numerics.indicators``, see ``_chaos.py``) add outputs and solves:
+``"orbit"`` samples the twin solve over the window (SaveAt, same steps), ``"lyapunov"``
+adds a Benettin solve of two copies and ``"zero_one"`` a long sampled nominal solve.
+Without ``"twin"`` the twin solve runs only for ``"orbit"`` and its outputs are dropped.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._chaos import AbstractIndicator, TwinTest, find_indicator
 from ._model import Params, Regularisation
 from ._solve import (
     Args,
@@ -94,6 +100,9 @@ class Numerics(eqx.Module):
     - ``regularisation``: see :class:`~stickslip_jax.Regularisation`.
     - ``escape_radius``: a solve stops with status ``escaped`` once ``|q| > radius``.
     - ``twin_components``: indices into ``(x1, x1', x2, x2')`` shifted for the twin.
+    - ``indicators``: the resolved chaos indicators (see
+      :func:`~stickslip_jax._chaos.resolve_indicators`); default the paper's twin test
+      alone. Their float options are traced, their integer and string options static.
     """
 
     solver: diffrax.AbstractAdaptiveSolver
@@ -103,6 +112,7 @@ class Numerics(eqx.Module):
     regularisation: Regularisation
     escape_radius: float = eqx.field(static=True)
     twin_components: tuple[int, ...] = eqx.field(static=True)
+    indicators: tuple[AbstractIndicator, ...] = (TwinTest(),)
 
 
 def status_of(out: SolveOutput) -> Array:
@@ -129,7 +139,7 @@ def make_args(params: Params, protocol: Protocol, numerics: Numerics) -> Args:
     )
 
 
-def _solve(q0, args, numerics: Numerics, monitor):
+def _solve(q0, args, numerics: Numerics, monitor, ts=None):
     return solve_copies(
         q0,
         args,
@@ -139,6 +149,7 @@ def _solve(q0, args, numerics: Numerics, monitor):
         atol=numerics.atol,
         max_steps=numerics.max_steps,
         escape_radius=numerics.escape_radius,
+        ts=ts,
     )
 
 
@@ -150,29 +161,63 @@ def classify_point(params: Params, protocol: Protocol, numerics: Numerics) -> di
     """All indicators of one parameter point (vmap this over a batch).
 
     Returns a dict of arrays: per oscillator (shape ``(2,)``) ``amplitude``,
-    ``divergence``, ``chaotic``, ``max_stick_time``, ``stick_count``,
-    ``stick_fraction``, ``stick_class``, ``brief_stick``; per point ``hyperchaotic``,
-    ``status``, ``n_steps``.
+    ``max_stick_time``, ``stick_count``, ``stick_fraction``, ``stick_class``,
+    ``brief_stick``; per point ``status`` (the first failure among all solves) and
+    ``n_steps`` (accepted steps of the nominal and twin solves). Per indicator of
+    ``numerics.indicators``: ``"twin"`` ``divergence``, ``chaotic`` (per oscillator),
+    ``hyperchaotic``; ``"lyapunov"`` ``lyapunov``; ``"orbit"`` ``orbit_divergence``,
+    ``orbit_chaotic`` (per oscillator), ``orbit_phase_shift``; ``"zero_one"``
+    ``zero_one`` (per oscillator).
     """
+    indicators = numerics.indicators
+    twin_test = find_indicator(indicators, "twin")
+    lyap = find_indicator(indicators, "lyapunov")
+    orbit = find_indicator(indicators, "orbit")
+    zero_one = find_indicator(indicators, "zero_one")
     args = make_args(params, protocol, numerics)
     q0 = protocol.y0
     nominal = _solve(q0[None], args, numerics, WindowMonitor())
     acc = nominal.acc
     amplitude = 0.5 * (acc["xmax"] - acc["xmin"])
     sticks = close_stick_statistics(acc, nominal.y, args)
-
-    # Twin: shift the chosen components by perturbation * A_i of their oscillator.
-    shift = jnp.zeros((4,), q0.dtype)
-    for j in numerics.twin_components:
-        shift = shift.at[j].set(protocol.perturbation * amplitude[j // 2])
-    shift = jnp.where(jnp.isfinite(shift), shift, 0)
-    pair = jnp.stack([q0, q0 + shift])
-    twin = _solve(pair, args, numerics, DivergenceMonitor())
-
-    divergence = _safe_ratio(twin.acc, amplitude)
-    chaotic = divergence > protocol.alpha
-    longest = sticks["longest"]
     window = protocol.t_end - protocol.t_transient
+    statuses = [status_of(nominal)]
+    n_steps = nominal.num_accepted_steps
+    floats: dict[str, Array] = {}
+    flags: dict[str, Array] = {}
+
+    if twin_test is not None or orbit is not None:
+        # Twin: shift the chosen components by perturbation * A_i of their oscillator.
+        shift = jnp.zeros((4,), q0.dtype)
+        for j in numerics.twin_components:
+            shift = shift.at[j].set(protocol.perturbation * amplitude[j // 2])
+        shift = jnp.where(jnp.isfinite(shift), shift, 0)
+        pair = jnp.stack([q0, q0 + shift])
+        ts = None if orbit is None else orbit.times(protocol.t_transient, protocol.t_end)
+        twin = _solve(pair, args, numerics, DivergenceMonitor(), ts=ts)
+        statuses.append(status_of(twin))
+        n_steps = n_steps + twin.num_accepted_steps
+        if twin_test is not None:
+            divergence = _safe_ratio(twin.acc, amplitude)
+            chaotic = divergence > protocol.alpha
+            floats["divergence"] = divergence
+            flags["chaotic"] = chaotic
+            flags["hyperchaotic"] = chaotic[0] & chaotic[1]
+        if orbit is not None:
+            out = orbit.compute(twin.ys["q"], amplitude, protocol.alpha, window)
+            floats["orbit_divergence"] = out["orbit_divergence"]
+            floats["orbit_phase_shift"] = out["orbit_phase_shift"]
+            flags["orbit_chaotic"] = out["orbit_chaotic"]
+    if lyap is not None:
+        out, solve = lyap.compute(q0, args, numerics)
+        statuses.append(status_of(solve))
+        floats.update(out)
+    if zero_one is not None:
+        out, solve = zero_one.compute(q0, args, numerics)
+        statuses.append(status_of(solve))
+        floats.update(out)
+
+    longest = sticks["longest"]
     stick_class = jnp.where(
         sticks["count"] > 0,
         1 + sum((longest >= e).astype(jnp.int8) for e in STICK_CLASS_EDGES),
@@ -180,8 +225,9 @@ def classify_point(params: Params, protocol: Protocol, numerics: Numerics) -> di
     ).astype(jnp.int8)
     brief = (sticks["count"] > 0) & (params.v0 * longest > protocol.delta * amplitude)
 
-    s1, s2 = status_of(nominal), status_of(twin)
-    status = jnp.where(s1 != 0, s1, s2)
+    status = statuses[-1]
+    for s in reversed(statuses[:-1]):
+        status = jnp.where(s != 0, s, status)
     failed = status != 0
     nan = jnp.asarray(jnp.nan, q0.dtype)
 
@@ -191,16 +237,16 @@ def classify_point(params: Params, protocol: Protocol, numerics: Numerics) -> di
     def flag(a):
         return jnp.where(failed, False, a).astype(jnp.int8)
 
-    return {
+    result = {
         "amplitude": fl(amplitude),
-        "divergence": fl(divergence),
-        "chaotic": flag(chaotic),
         "max_stick_time": fl(longest),
         "stick_count": jnp.where(failed, 0, sticks["count"]).astype(jnp.int32),
         "stick_fraction": fl(sticks["total"] / window),
         "stick_class": jnp.where(failed, 0, stick_class).astype(jnp.int8),
         "brief_stick": flag(brief),
-        "hyperchaotic": flag(chaotic[0] & chaotic[1]),
         "status": status,
-        "n_steps": (nominal.num_accepted_steps + twin.num_accepted_steps).astype(jnp.int32),
+        "n_steps": n_steps.astype(jnp.int32),
     }
+    result.update({k: fl(v) for k, v in floats.items()})
+    result.update({k: flag(v) for k, v in flags.items()})
+    return result

@@ -49,8 +49,11 @@ class _Sampler(eqx.Module):
         )
         q = out.ys["q"][:, 0, :]
         # Stuck: flagged and held (a flagged mass whose force exceeds T0i is breaking away).
+        # The flag is interpolated like the state: inside a step that ends with a stick
+        # entry (flag 0 -> 1) the mass is still slipping, so only a flag of 1 at both ends
+        # of the step counts.
         held = jax.vmap(lambda x: jnp.abs(spring_forces(params, x)) <= params.T0)(q[:, 0::2])
-        stuck = (out.ys["stuck"][:, 0, :] > 0.5) & held
+        stuck = (out.ys["stuck"][:, 0, :] > 1 - 1e-6) & held
         return {
             "position": q[:, 0::2].T,
             "velocity": q[:, 1::2].T,

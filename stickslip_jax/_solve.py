@@ -341,15 +341,18 @@ def _reset_fsal(inner_state, changed: Bool[ArrayLike, ""]):
     diffrax's FSAL Runge-Kutta solvers carry ``(first_step, f1)``; setting
     ``first_step`` makes the next step re-evaluate its first stage.
     """
-    if (
-        isinstance(inner_state, tuple)
-        and len(inner_state) == 2
-        and isinstance(inner_state[0], jax.Array)
-        and inner_state[0].dtype == jnp.bool_
-    ):
+    if isinstance(inner_state, tuple) and len(inner_state) == 2:
         first_step, f1 = inner_state
-        return first_step | changed, f1
-    return inner_state
+        if isinstance(first_step, bool) or (
+            isinstance(first_step, jax.Array) and first_step.dtype == jnp.bool_
+        ):
+            return jnp.asarray(first_step) | changed, f1
+    if inner_state is None:
+        return None
+    raise NotImplementedError(
+        f"ProjectedSolver cannot invalidate the solver state {type(inner_state)} of this "
+        "solver; use an explicit diffrax Runge-Kutta solver (Tsit5, Dopri5, Dopri8, ...)."
+    )
 
 
 def invalidate_fsal(inner_state, changed: Bool[ArrayLike, ""]):

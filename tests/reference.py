@@ -36,7 +36,13 @@ modes of both masses are fixed) is integrated with :func:`scipy.integrate.solve_
 At every switching instant the modes of *both* masses are re-decided from the forces
 (so simultaneous events are handled in one place), ``v_i`` of a mass reaching the belt
 speed is set to ``v0`` exactly, and stuck masses evolve with ``x_i' = v0``, ``v_i' = 0``.
-Non-terminal events ``v_i = 0`` record the extrema of ``x_i`` exactly.
+A terminal event function returns its "inside" value at the segment start, so a
+condition that holds exactly there (``w = 0`` right after a breakaway or reversal) is
+not re-detected and does not hide a short excursion inside the first step.  Because
+solve_ivp only compares event signs at step ends, every step is additionally sampled at
+interior points of the dense output; a double crossing found that way is located by
+Brent's method and ends the segment.  Non-terminal events ``v_i = 0`` record the
+extrema of ``x_i`` exactly.
 
 Indexing convention: masses are numbered **0** (``x1``) and **1** (``x2``) everywhere
 (``mass`` fields, ``extrema(i, ...)``, the second axis of per-oscillator arrays).
@@ -553,8 +559,9 @@ def solve_exact(
         t_end: Final time (> 0).
         rtol: Relative tolerance of DOP853.
         atol: Absolute tolerance of DOP853.
-        max_step: Maximum step of DOP853 (guards against missing a double zero
-            crossing of an event function inside one step).
+        max_step: Maximum step of DOP853.  Not needed for correctness (double zero
+            crossings inside a step are caught by interior sampling), but available
+            for convergence studies.
 
     Returns:
         The piecewise solution, its switching events and stick intervals.

@@ -108,5 +108,6 @@ def test_other_solvers_agree(solver_name):
     ds = ss.classify_grid(v0=2.5, T01=np.array([0.5, 30.0]), T02=19.62, chunk_size=4, solver=solver)
     assert ds.attrs["solver"] == solver_name
     np.testing.assert_array_equal(ds.chaotic.values, ref.chaotic.values)
-    np.testing.assert_allclose(ds.amplitude.values, ref.amplitude.values, rtol=1e-4)
+    # Default tolerances give amplitudes within ~2e-4 of the exact solution (README).
+    np.testing.assert_allclose(ds.amplitude.values, ref.amplitude.values, rtol=5e-4)
     xr.testing.assert_equal(ds.stick_class, ref.stick_class)

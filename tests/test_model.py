@@ -109,8 +109,11 @@ def test_stuck_masses_move_with_the_belt():
     T0 = np.broadcast_to(np.array([30.0, 19.62])[:, None], force.shape)
     stuck = traj.stuck.values == 1
     assert stuck[0].any() and stuck[1].any()
-    # Stuck samples: exactly at belt speed (the projection), force held.
-    np.testing.assert_allclose(v[stuck], 1.0, atol=1e-9)
+    # Stuck samples: at belt speed (the projection), force held. Exactly so, except for
+    # samples inside the step of a break-away, where the dense interpolant sees the kink
+    # of the acceleration: there within the stick band (1e-5 m/s).
+    np.testing.assert_allclose(v[stuck], 1.0, atol=1e-5)
+    assert np.mean(np.abs(v[stuck] - 1.0) < 1e-12) > 0.99
     assert (np.abs(force[stuck]) <= T0[stuck]).all()
     # Samples at belt speed with a force clearly inside the friction cone are stuck.
     clearly = (np.abs(v - 1.0) < 1e-12) & (np.abs(force) < T0 - 0.5)

@@ -3,10 +3,15 @@
 Each notebook reads ``STICKSLIP_NOTEBOOK_QUICK=1`` from the environment, which the kernel
 inherits from this process, and then runs a coarse grid. A cell that raises fails the test
 with the cell's traceback. New notebooks are picked up by the glob.
+
+The kernels share JAX's persistent compilation cache in ``.pytest_cache`` (unless
+``JAX_COMPILATION_CACHE_DIR`` is already set), so that a notebook does not recompile what
+the one before it compiled (the grids have the same shape), and a rerun compiles little.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -18,6 +23,8 @@ nbclient = pytest.importorskip("nbclient")
 NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 CELL_TIMEOUT_S = 600
+#: Notebooks are committed without outputs (or with small ones only).
+MAX_NOTEBOOK_BYTES = 100_000
 
 # The kernel must be this interpreter (the venv with the package installed): jupyter_client
 # replaces the native kernelspec's ``python`` by ``sys.executable``; the first cell checks it.
@@ -34,12 +41,14 @@ def test_notebooks_found():
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_runs(path: Path, monkeypatch: pytest.MonkeyPatch):
+def test_notebook_runs(path: Path, monkeypatch: pytest.MonkeyPatch, request: pytest.FixtureRequest):
     monkeypatch.setenv("STICKSLIP_NOTEBOOK_QUICK", "1")
+    cache = getattr(request.config, "cache", None)  # None under -p no:cacheprovider
+    if cache is not None and not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(cache.mkdir("jax_compilation_cache")))
+    size = path.stat().st_size
+    assert size < MAX_NOTEBOOK_BYTES, f"{path.name} is {size} bytes: clear its outputs"
     nb = nbformat.read(path, as_version=4)
-    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), (
-        f"{path.name} is committed with outputs; clear them"
-    )
     nb.cells.insert(0, nbformat.v4.new_code_cell(_CHECK_KERNEL))
     client = nbclient.NotebookClient(
         nb,

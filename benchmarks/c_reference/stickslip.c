@@ -32,7 +32,8 @@
  *                             [--points FILE]    (FILE: lines "v0 T01 T02")
  * Without --points it runs the paper's section T02 = 19.62, v0 = 0.1..4.0 (step 0.1)
  * x T01 = 0..50 (step 1), v0 varying slowest (C order, like classify_grid).
- * Prints "time_s <median> min <min> reps <N> threads <T> points <P>" on stdout.
+ * Prints "time_s <median wall> min <min wall> cpu_s <median CPU, all threads> reps <N>
+ * threads <T> points <P>" on stdout. --stale-fsal reproduces a library bug (see README).
  */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
@@ -410,7 +411,7 @@ static void solve(const Params *p, const Config *cf, int C, const double *qinit,
 typedef struct {
     double amplitude[2], divergence[2], longest[2], fraction[2];
     int chaotic[2], count[2], stick_class[2], brief[2], status;
-    long n_steps, n_nominal, n_twin;
+    long n_steps, n_nominal, n_twin, n_att_nominal, n_att_twin;
 } PointOut;
 
 static int status_of(const SolveOut *o, int C) {
@@ -478,12 +479,20 @@ static void classify_point(const Params *p, const Config *cf, PointOut *r) {
     r->n_nominal = nom.n_accepted;
     r->n_twin = twin.n_accepted;
     r->n_steps = nom.n_accepted + twin.n_accepted;
+    r->n_att_nominal = nom.n_steps;
+    r->n_att_twin = twin.n_steps;
 }
 
 /* ---------------------------------------------------------------- driver */
 static double now(void) {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static double cpu_now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
@@ -538,12 +547,13 @@ int main(int argc, char **argv) {
     }
     PointOut *res = malloc(sizeof(PointOut) * np);
     double *times = malloc(sizeof(double) * reps);
+    double *cpus = malloc(sizeof(double) * reps);
     int threads = 1;
 #ifdef _OPENMP
     threads = omp_get_max_threads();
 #endif
     for (int r = 0; r < reps; r++) {
-        double t = now();
+        double t = now(), c = cpu_now();
 #pragma omp parallel for schedule(dynamic, 4)
         for (int i = 0; i < np; i++) {
             Params p;
@@ -551,29 +561,33 @@ int main(int argc, char **argv) {
             classify_point(&p, &cf, &res[i]);
         }
         times[r] = now() - t;
+        cpus[r] = cpu_now() - c;
     }
     double tmin = times[0];
     for (int r = 1; r < reps; r++) tmin = times[r] < tmin ? times[r] : tmin;
     qsort(times, reps, sizeof(double), cmp_double);
+    qsort(cpus, reps, sizeof(double), cmp_double);
     double med = reps % 2 ? times[reps / 2] : 0.5 * (times[reps / 2 - 1] + times[reps / 2]);
+    double cmed = reps % 2 ? cpus[reps / 2] : 0.5 * (cpus[reps / 2 - 1] + cpus[reps / 2]);
 
     FILE *fo = fopen(outpath, "w");
     if (!fo) { perror(outpath); return 1; }
     fprintf(fo, "# v0 T01 T02 status n_steps n_nominal n_twin A1 A2 D1 D2 chaotic1 chaotic2 "
                 "max_stick1 max_stick2 count1 count2 fraction1 fraction2 class1 class2 "
-                "brief1 brief2\n");
+                "brief1 brief2 attempts_nominal attempts_twin\n");
     for (int i = 0; i < np; i++) {
         PointOut *o = &res[i];
         fprintf(fo, "%.10g %.10g %.10g %d %ld %ld %ld %.17g %.17g %.17g %.17g %d %d %.17g %.17g "
-                    "%d %d %.17g %.17g %d %d %d %d\n",
+                    "%d %d %.17g %.17g %d %d %d %d %ld %ld\n",
                 pts[3 * i], pts[3 * i + 1], pts[3 * i + 2], o->status, o->n_steps, o->n_nominal,
                 o->n_twin, o->amplitude[0], o->amplitude[1], o->divergence[0],
                 o->divergence[1], o->chaotic[0], o->chaotic[1], o->longest[0], o->longest[1],
                 o->count[0], o->count[1], o->fraction[0], o->fraction[1], o->stick_class[0],
-                o->stick_class[1], o->brief[0], o->brief[1]);
+                o->stick_class[1], o->brief[0], o->brief[1], o->n_att_nominal, o->n_att_twin);
     }
     fclose(fo);
-    printf("time_s %.6f min %.6f reps %d threads %d points %d\n", med, tmin, reps, threads, np);
-    free(pts); free(res); free(times);
+    printf("time_s %.6f min %.6f cpu_s %.6f reps %d threads %d points %d\n", med, tmin, cmed,
+           reps, threads, np);
+    free(pts); free(res); free(times); free(cpus);
     return 0;
 }

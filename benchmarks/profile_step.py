@@ -1,0 +1,361 @@
+"""Where the time of a vmapped solve goes: a step-count-matched profile (issue 3).
+
+``classify_grid`` runs every chunk as one ``jax.vmap``-ped diffrax while loop: each loop
+iteration makes one Runge-Kutta step (accepted or rejected) for *all* lanes, so
+
+    time of a chunk = sum over the two solves of  iterations x cost(iteration, lanes).
+
+This script measures ``cost(iteration, lanes)`` directly, with no lane imbalance: N
+identical lanes (the paper's regular point v0 = 2.5, T01 = 30, T02 = 19.62, shortened
+horizon), whose iteration count is known exactly (the diffrax step statistics of the
+same solves, run once unbatched). It reports the cost per iteration and per
+lane-iteration for several N, fits ``cost = a + b N`` (``a``: fixed per-iteration
+overhead of the loop, ``b``: per-lane work), and compares with the C reference's cost
+per attempted step on the same point. It also counts the XLA operations executed per
+iteration of the compiled loops (each fusion / copy / nested loop is one kernel call on
+the CPU).
+
+Usage::
+
+    python benchmarks/profile_step.py                   # lanes 1,16,128,512,2040, t_end 20
+    python benchmarks/profile_step.py --quick
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import subprocess
+from collections import Counter
+
+import _common as C
+import numpy as np
+
+POINT = {"v0": 2.5, "T01": 30.0, "T02": 19.62}
+
+
+def setup(t_end: float, dtype="float64"):
+    import jax
+
+    import stickslip_jax as ss
+    from stickslip_jax import _options
+
+    dt = np.dtype(dtype)
+    with jax.enable_x64(dt == np.float64):
+        protocol = _options.make_protocol(
+            y0=ss.DEFAULT_Y0,
+            t_end=t_end,
+            t_transient=t_end / 2,
+            alpha=1 / 3,
+            delta=0.1,
+            perturbation=0.005,
+            dtype=dt,
+        )
+        numerics = _options.make_numerics(
+            solver=None,
+            rtol=None,
+            atol=None,
+            max_steps=_options.DEFAULT_MAX_STEPS,
+            regularisation=None,
+            escape_radius=1e6,
+            dtype=dt,
+        )
+    return dt, protocol, numerics
+
+
+def points(n: int) -> dict[str, np.ndarray]:
+    import stickslip_jax as ss
+
+    return {k: np.full(n, POINT.get(k, v)) for k, v in ss.DEFAULT_PARAMETERS.items()}
+
+
+def solve_statistics(dt, protocol, numerics) -> list[dict[str, int]]:
+    """diffrax step statistics of the two solves of POINT (unbatched, eager)."""
+    import diffrax
+    import jax
+
+    from stickslip_jax import _batch, _indicators
+
+    stats = []
+    original = diffrax.diffeqsolve
+
+    def recording(*args, **kwargs):
+        sol = original(*args, **kwargs)
+        stats.append({k: int(v) for k, v in sol.stats.items() if k.startswith("num_")})
+        return sol
+
+    diffrax.diffeqsolve = recording
+    try:
+        with jax.enable_x64(dt == np.float64):
+            params = _batch.chunk_params(points(1), 0, 1, 1, dt)
+            params = jax.tree_util.tree_map(lambda a: a[0], params)
+            _indicators.classify_point(params, protocol, numerics)
+    finally:
+        diffrax.diffeqsolve = original
+    return stats
+
+
+def time_lanes(n: int, dt, protocol, numerics, reps: int):
+    import jax
+
+    from stickslip_jax import _batch
+
+    with jax.enable_x64(dt == np.float64):
+        pts = points(n)
+        run = lambda: _batch.run_chunks(pts, protocol, numerics, chunk_size=n, dtype=dt)
+        _, first, _ = C.timed(run)
+        out, t = C.repeat(run, reps)
+    return first, t, out
+
+
+# --------------------------------------------------------------------------------------
+# HLO: operations executed per iteration of the compiled solver loops
+# --------------------------------------------------------------------------------------
+
+FREE_OPS = {"parameter", "get-tuple-element", "tuple", "constant", "bitcast"}
+
+
+def _op_name(line: str) -> str:
+    i = line.find(" = ")
+    if i < 0:
+        return "?"
+    rest = line[i + 3 :]
+    if rest.startswith("("):  # tuple type: skip to the matching parenthesis
+        depth = 0
+        for j, ch in enumerate(rest):
+            depth += ch == "("
+            depth -= ch == ")"
+            if depth == 0:
+                break
+        rest = rest[j + 1 :].lstrip()
+    else:
+        rest = rest.split(" ", 1)[1] if " " in rest else rest
+    return rest.split("(", 1)[0]
+
+
+def hlo_loop_summary(hlo: str) -> list[dict]:
+    """For each top-level while loop of the entry computation: kernels per iteration."""
+    comps: dict[str, list[str]] = {}
+    cur = None
+    entry = None
+    for line in hlo.splitlines():
+        m = re.match(r"^(ENTRY )?%?([\w.\-]+) .*\{$", line)
+        if m and not line.startswith(" "):
+            cur = m.group(2)
+            comps[cur] = []
+            if m.group(1):
+                entry = cur
+            continue
+        if line.startswith("}"):
+            cur = None
+        elif cur and line.strip():
+            comps[cur].append(line.strip())
+
+    def kernels(name: str, seen=()) -> tuple[Counter, list]:
+        """Executed ops of a computation; nested loops/calls listed separately."""
+        ops = Counter()
+        nested = []
+        for line in comps.get(name, []):
+            op = _op_name(line)
+            if op in FREE_OPS:
+                continue
+            ops[op] += 1
+            if op == "while":
+                body = re.search(r"body=%?([\w.\-]+)", line).group(1)
+                nested.append(("while", body, kernels(body, (*seen, name))))
+            elif op == "call":
+                callee = re.search(r"to_apply=%?([\w.\-]+)", line).group(1)
+                nested.append(("call", callee, kernels(callee, (*seen, name))))
+        return ops, nested
+
+    out = []
+    for line in comps.get(entry, []):
+        if _op_name(line) == "while":
+            body = re.search(r"body=%?([\w.\-]+)", line).group(1)
+            ops, nested = kernels(body)
+            out.append(
+                {
+                    "body_kernels": sum(ops.values()),
+                    "by_op": dict(ops.most_common()),
+                    "nested": [
+                        {
+                            "kind": kind,
+                            "kernels": sum(o.values()),
+                            "nested_loops": sum(1 for k in sub if k[0] == "while"),
+                        }
+                        for kind, _, (o, sub) in nested
+                    ],
+                }
+            )
+    return out
+
+
+def hlo_text(n: int, dt, protocol, numerics) -> str:
+    import jax
+
+    from stickslip_jax import _batch
+
+    with jax.enable_x64(dt == np.float64):
+        params = _batch.chunk_params(points(n), 0, n, n, dt)
+        return _batch.classify_batch.lower(params, protocol, numerics).compile().compiled.as_text()
+
+
+def c_cost_per_attempt(t_end: float, reps: int = 200) -> dict[str, float]:
+    """The C reference on POINT, repeated: seconds per attempted step."""
+    import c_compare
+
+    exe = c_compare.build()
+    pts = C.BUILD / "profile_point.txt"
+    pts.write_text("\n".join(f"{POINT['v0']} {POINT['T01']} {POINT['T02']}" for _ in range(reps)))
+    res = C.BUILD / "profile_point_out.txt"
+    proc = subprocess.run(
+        [
+            str(exe),
+            str(res),
+            "--points",
+            str(pts),
+            "--t-end",
+            str(t_end),
+            "--t-transient",
+            str(t_end / 2),
+            "--reps",
+            "3",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    fields = proc.stdout.split()
+    wall, cpu = float(fields[1]), float(fields[5])
+    row = np.loadtxt(res)[0]
+    attempts = row[-2] + row[-1]
+    return {
+        "attempts_per_point": float(attempts),
+        "wall_per_attempt_s": wall / reps / attempts,
+        "cpu_per_attempt_s": cpu / reps / attempts,
+    }
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--lanes", type=lambda s: [int(x) for x in s.split(",")], default=None)
+    ap.add_argument("--t-end", type=float, default=None)
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--dtype", default="float64", choices=["float64", "float32"])
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    lanes = args.lanes or ([1, 16] if args.quick else [1, 16, 128, 512, 2040])
+    t_end = args.t_end or (5.0 if args.quick else 20.0)
+
+    info = C.machine_info(
+        benchmark="profile_step", dtype=args.dtype, point=POINT, t_end=t_end, t_transient=t_end / 2
+    )
+    C.print_info(info)
+    dt, protocol, numerics = setup(t_end, args.dtype)
+    stats = solve_statistics(dt, protocol, numerics)
+    iters = sum(s["num_steps"] for s in stats)
+    print("diffrax statistics of the two solves (nominal, nominal+twin):", stats)
+    print(f"loop iterations per chunk (identical lanes): {iters}\n")
+
+    rows, recs = [], []
+    for n in lanes:
+        first, t, out = time_lanes(n, dt, protocol, numerics, args.reps)
+        per_iter = t.median / iters
+        recs.append(
+            {
+                "lanes": n,
+                "first_call_s": first,
+                "steady": t.as_dict(),
+                "per_iteration_s": per_iter,
+                "per_lane_iteration_s": per_iter / n,
+                "cpu_per_lane_iteration_s": t.median_cpu / iters / n,
+                "n_steps": int(out["n_steps"][0]),
+            }
+        )
+        rows.append(
+            [
+                n,
+                first,
+                t.median,
+                t.median_cpu,
+                1e6 * per_iter,
+                1e9 * per_iter / n,
+                1e9 * t.median_cpu / iters / n,
+            ]
+        )
+        print(f"  lanes {n}: {t.median:.3f} s", flush=True)
+    lanes_arr = np.array([r["lanes"] for r in recs], float)
+    cost = np.array([r["per_iteration_s"] for r in recs])
+    b, a = np.polyfit(lanes_arr, cost, 1) if len(recs) > 1 else (np.nan, cost[0])
+    try:
+        cref = c_cost_per_attempt(t_end)
+    except (OSError, subprocess.CalledProcessError) as e:
+        print(f"C reference not available: {e}")
+        cref = None
+    print(f"## cost of one loop iteration (one RK step of every lane), {args.dtype}")
+    print(
+        C.table(
+            [
+                "lanes N",
+                "first call [s]",
+                f"median of {args.reps} [s]",
+                "CPU [s]",
+                "per iteration [us]",
+                "per lane-iteration [ns]",
+                "CPU per lane-it. [ns]",
+            ],
+            rows,
+        )
+    )
+    summary = [
+        ["fit per iteration = a + b N: a (fixed overhead) [us]", 1e6 * a],
+        ["b (per lane) [ns]", 1e9 * b],
+    ]
+    if cref:
+        summary += [
+            [
+                "C reference, per attempted step [ns] (wall / CPU)",
+                f"{1e9 * cref['wall_per_attempt_s']:.0f} / {1e9 * cref['cpu_per_attempt_s']:.0f}",
+            ],
+            ["C attempts per point (this horizon)", cref["attempts_per_point"]],
+            [
+                "JAX per lane-iteration at the largest N / C per step",
+                recs[-1]["per_lane_iteration_s"] / cref["wall_per_attempt_s"],
+            ],
+        ]
+    try:
+        loops = hlo_loop_summary(hlo_text(lanes[0], dt, protocol, numerics))
+        for k, lp in enumerate(loops):
+            nested = ", ".join(f"{d['kind']} of {d['kernels']} kernels" for d in lp["nested"])
+            summary.append(
+                [
+                    f"XLA kernels per iteration of solver loop {k + 1}",
+                    f"{lp['body_kernels']} in the body (+ nested: {nested})",
+                ]
+            )
+            summary.append([f"  by op, loop {k + 1}", lp["by_op"]])
+    except Exception as e:  # the HLO text format is not a stable API
+        print(f"HLO summary failed: {e!r}")
+        loops = None
+    print()
+    print(C.table(["quantity", "value"], summary))
+    C.save_json(
+        args.json,
+        {
+            "info": info,
+            "solve_stats": stats,
+            "iterations": iters,
+            "lanes": recs,
+            "fit_a_s": a,
+            "fit_b_s": b,
+            "c_reference": cref,
+            "hlo_loops": loops,
+        },
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,120 @@
+"""All local devices: a chunk split across two (forced) CPU devices gives the results of
+one device. Multi-device runs happen in a subprocess with
+``XLA_FLAGS=--xla_force_host_platform_device_count=2``."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import stickslip_jax as ss
+from stickslip_jax._batch import classify_batch
+from stickslip_jax._sharding import batch_runner
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# 8 points; chunks of 3 (the last one 2), padded to 4 = 2 per device.
+KW = {
+    "v0": [1.0, 2.5, 3.0, 3.5],
+    "T01": [10.0, 30.0],
+    "T02": 19.62,
+    "t_end": 20.0,
+    "t_transient": 10.0,
+    "chunk_size": 3,
+}
+SIM = {"v0": [1.0, 2.0, 3.0], "T01": 30.0, "T02": 19.62, "t_end": 4.0, "dt_save": 0.5}
+FLOATS = ("amplitude", "divergence", "max_stick_time", "stick_fraction")
+
+SCRIPT = textwrap.dedent(
+    """
+    import json, sys
+    import jax, numpy as np
+    jax.config.update("jax_numpy_dtype_promotion", "strict")
+    jax.config.update("jax_numpy_rank_promotion", "raise")
+    import stickslip_jax as ss
+    from stickslip_jax._batch import chunk_size_for, run_chunks
+    from stickslip_jax._grid import make_grid
+    from stickslip_jax._options import make_numerics, make_protocol
+    from stickslip_jax._sharding import batch_runner
+    from stickslip_jax._batch import classify_batch
+
+    kw, sim, store = json.loads(sys.argv[1]), json.loads(sys.argv[2]), sys.argv[3]
+    devices = jax.local_devices()
+    assert len(devices) == 2, devices
+    assert batch_runner(classify_batch).n_devices == 2
+
+    # The chunk loop on one device and on both: bitwise the same.
+    dt = np.dtype("float64")
+    values = {k: kw[k] for k in ("v0", "T01", "T02")}
+    grid = make_grid(values)
+    with jax.enable_x64(True):
+        protocol = make_protocol(y0=ss.DEFAULT_Y0, t_end=kw["t_end"],
+            t_transient=kw["t_transient"], alpha=1 / 3, delta=0.1, perturbation=0.005,
+            dtype=dt)
+        numerics = make_numerics(solver=None, rtol=None, atol=None, max_steps=200_000,
+            regularisation=None, escape_radius=1e6, dtype=dt)
+        size = chunk_size_for(grid.size, kw["chunk_size"], 2**30)
+        one = run_chunks(grid.points, protocol, numerics, chunk_size=size, dtype=dt,
+            devices=devices[:1])
+        two = run_chunks(grid.points, protocol, numerics, chunk_size=size, dtype=dt)
+    for name in one:
+        assert one[name].dtype == two[name].dtype, name
+        assert np.array_equal(one[name], two[name], equal_nan=True), name
+
+    ds = ss.classify_grid(**kw)
+    stored = ss.classify_grid(**kw, store=store)
+    assert np.array_equal(ds.divergence.values, stored.divergence.values)
+    tr = ss.simulate(**sim)
+    print(json.dumps({
+        **{k: np.asarray(ds[k].values).ravel().tolist() for k in ds.data_vars},
+        "position": tr.position.values.ravel().tolist(),
+        "stuck": tr.stuck.values.ravel().tolist(),
+    }))
+    """
+)
+
+
+def test_two_devices_give_the_results_of_one(tmp_path):
+    env = {
+        **os.environ,
+        "JAX_PLATFORMS": "cpu",
+        "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
+    }
+    proc = subprocess.run(
+        [sys.executable, "-c", SCRIPT, json.dumps(KW), json.dumps(SIM), str(tmp_path / "s")],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+
+    # This process has one device.
+    assert batch_runner(classify_batch).n_devices == 1
+    ds = ss.classify_grid(**KW)
+    for name in ds.data_vars:
+        want = ds[name].values.ravel()
+        if name in FLOATS:
+            np.testing.assert_allclose(got[name], want, rtol=1e-12, atol=0)
+        else:
+            np.testing.assert_array_equal(got[name], want)
+    tr = ss.simulate(**SIM)
+    np.testing.assert_allclose(got["position"], tr.position.values.ravel(), rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(got["stuck"], tr.stuck.values.ravel())
+
+
+def test_single_device_runner():
+    runner = batch_runner(classify_batch)
+    assert runner is batch_runner(classify_batch)  # cached: no recompilation
+    assert runner.n_devices == 1 and runner.sharding is None
+    assert runner.fn is classify_batch
+    assert runner.padded_size(3) == 3
+    with pytest.raises(ValueError, match="at least one"):
+        batch_runner(classify_batch, devices=[])

@@ -1,0 +1,449 @@
+"""Stores: streaming to disk, resume after SIGKILL, refusals, damaged files, full disk,
+read-only directories, several processes, failure summary and progress."""
+
+import errno
+import io
+import json
+import logging
+import os
+import re
+import signal
+import stat
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import stickslip_jax as ss
+import stickslip_jax._store as store_module
+from stickslip_jax._progress import Progress
+
+# 8 points in 4 chunks of 2; short protocol so every test is quick.
+KW = {
+    "v0": [1.0, 2.5, 3.0, 3.5],
+    "T01": [10.0, 30.0],
+    "T02": 19.62,
+    "t_end": 20.0,
+    "t_transient": 10.0,
+    "chunk_size": 2,
+}
+N_CHUNKS = 4
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def reference():
+    """The uninterrupted run, without a store."""
+    return ss.classify_grid(**KW)
+
+
+def same(a: xr.Dataset, b: xr.Dataset) -> None:
+    """Identical values, coordinates and attributes, except ``history``."""
+    a, b = a.copy(), b.copy()
+    a.attrs.pop("history")
+    b.attrs.pop("history")
+    xr.testing.assert_identical(a, b)
+
+
+def computed_chunks(text: str) -> int:
+    """The number of chunks the last call reports it computed."""
+    found = re.findall(r"(\d+) chunk\(s\) computed in this call", text)
+    assert found, text
+    return int(found[-1])
+
+
+def chunk_files(path: Path) -> dict[str, tuple[int, int, int]]:
+    """``name -> (inode, mtime_ns, size)`` of the chunk files."""
+    return {
+        p.name: (p.stat().st_ino, p.stat().st_mtime_ns, p.stat().st_size)
+        for p in sorted(path.glob("chunk-*.nc"))
+    }
+
+
+def tmp_files(path: Path) -> list[str]:
+    return sorted(p.name for p in path.iterdir() if p.name.endswith(".tmp"))
+
+
+@pytest.fixture(scope="module")
+def subprocess_env(tmp_path_factory):
+    """Environment of the sweeps run in subprocesses: CPU, one device, and a persistent
+    compilation cache shared between them (the second and later ones skip compiling)."""
+    cache = tmp_path_factory.mktemp("jax_cache")
+
+    def env(**extra) -> dict:
+        env = {
+            **os.environ,
+            "JAX_PLATFORMS": "cpu",
+            "JAX_COMPILATION_CACHE_DIR": str(cache),
+            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+            "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0",
+            **extra,
+        }
+        env.pop("XLA_FLAGS", None)
+        return env
+
+    return env
+
+
+SWEEP_SCRIPT = textwrap.dedent(
+    """
+    import json, logging, sys
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(message)s")
+    import stickslip_jax as ss
+    kw = json.loads(sys.argv[1])
+    ds = ss.classify_grid(**kw)
+    print(json.dumps({"status": ds.status.values.ravel().tolist(),
+                      "divergence": ds.divergence.values.ravel().tolist()}))
+    """
+)
+
+
+def test_store_streams_and_resumes_identically(tmp_path, reference, caplog):
+    caplog.set_level(logging.INFO, logger="stickslip_jax")
+    path = tmp_path / "sweep"
+    first = ss.classify_grid(**KW, store=path)
+    assert computed_chunks(caplog.text) == N_CHUNKS
+    assert (path / "manifest.json").exists()
+    assert sorted(chunk_files(path)) == [f"chunk-{i:06d}.nc" for i in range(N_CHUNKS)]
+    assert tmp_files(path) == []
+    same(first, reference)
+
+    before = chunk_files(path)
+    caplog.clear()
+    again = ss.classify_grid(**KW, store=str(path))
+    assert computed_chunks(caplog.text) == 0
+    assert chunk_files(path) == before
+    same(again, reference)
+    same(ss.combine_store(path), reference)
+
+    status = ss.store_status(path)
+    assert status.complete and status.done == tuple(range(N_CHUNKS))
+    assert status.points_done == 8 and status.chunk_size == 2
+    assert status.status_counts["ok"] == int((reference.status == 0).sum())
+
+
+def test_sigkill_then_resume(tmp_path, reference, caplog, subprocess_env):
+    path = tmp_path / "killed"
+    args = json.dumps({**KW, "store": str(path)})
+    proc = subprocess.Popen(
+        [sys.executable, "-c", SWEEP_SCRIPT, args],
+        env=subprocess_env(STICKSLIP_JAX_TEST_CHUNK_SLEEP="2"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        cwd=ROOT,
+    )
+    try:
+        deadline = time.monotonic() + 240
+        while not list(path.glob("chunk-*.nc")):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "no chunk written in time"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.communicate()
+    assert proc.returncode == -signal.SIGKILL
+    survived = chunk_files(path)
+    assert 1 <= len(survived) < N_CHUNKS
+    # Left-overs of the dead writer (its pid) are cleaned; others' are kept.
+    stale = path / f".chunk-000003.nc~{store_module._host()}~{proc.pid}~abcd.tmp"
+    stale.write_bytes(b"partial")
+    foreign = path / ".chunk-000003.nc~otherhost~1~abcd.tmp"
+    foreign.write_bytes(b"partial")
+
+    caplog.set_level(logging.INFO, logger="stickslip_jax")
+    resumed = ss.classify_grid(**KW, store=path)
+    assert computed_chunks(caplog.text) == N_CHUNKS - len(survived)
+    same(resumed, reference)
+    after = chunk_files(path)
+    assert {k: after[k] for k in survived} == survived  # not rewritten
+    assert len(after) == N_CHUNKS
+    assert not stale.exists() and foreign.exists()
+
+
+def test_other_configuration_is_refused(tmp_path, reference):
+    path = tmp_path / "sweep"
+    ss.classify_grid(**KW, store=path)
+    manifest = (path / "manifest.json").read_bytes()
+    files = chunk_files(path)
+    cases = {
+        "protocol.t_end": {"t_end": 25.0},
+        "grid.axes.v0": {"v0": [1.0, 2.5, 3.0, 3.6]},
+        "grid.scalars.T02": {"T02": 20.0},
+        "layout.chunk_size": {"chunk_size": 4},
+        "numerics.rtol": {"rtol": 1e-7},
+        "numerics.dtype": {"dtype": "float32"},
+        "numerics.solver": {"solver": __import__("diffrax").Dopri5()},
+    }
+    for key, change in cases.items():
+        with pytest.raises(ss.StoreError, match=re.escape(key)) as info:
+            ss.classify_grid(**{**KW, **change}, store=path)
+        assert isinstance(info.value, ValueError)
+        assert "Refusing to mix or overwrite" in str(info.value)
+    with pytest.raises(ss.StoreError, match="chunk_size=2"):
+        ss.classify_grid(**{**KW, "chunk_size": 3}, store=path)
+
+    # Another package version (as if upgraded between the runs).
+    content = json.loads(manifest)
+    content["config"]["versions"]["stickslip_jax"] = "0.0.1"
+    (path / "manifest.json").write_text(json.dumps(content))
+    with pytest.raises(ss.StoreError, match=r"versions\.stickslip_jax: '0\.0\.1' -> "):
+        ss.classify_grid(**KW, store=path)
+    with pytest.raises(ss.StoreError, match=r"written by stickslip_jax 0\.0\.1"):
+        ss.combine_store(path)
+    (path / "manifest.json").write_bytes(manifest)
+    assert chunk_files(path) == files  # nothing touched
+    same(ss.classify_grid(**KW, store=path), reference)
+
+    # A directory that is not a store is never written into.
+    other = tmp_path / "not_a_store"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    with pytest.raises(ss.StoreError, match="not a stickslip_jax store"):
+        ss.classify_grid(**KW, store=other)
+    assert sorted(p.name for p in other.iterdir()) == ["notes.txt"]
+    with pytest.raises(ss.StoreError, match="not a directory"):
+        ss.classify_grid(**KW, store=other / "notes.txt")
+
+
+def test_truncated_files_give_clear_errors(tmp_path, reference, caplog):
+    caplog.set_level(logging.INFO, logger="stickslip_jax")
+    path = tmp_path / "sweep"
+    ss.classify_grid(**KW, store=path)
+    victim = path / "chunk-000001.nc"
+    data = victim.read_bytes()
+    victim.write_bytes(data[: len(data) // 2])
+    files = chunk_files(path)
+    with pytest.raises(ss.StoreError, match=r"chunk-000001\.nc.*delete this file") as info:
+        ss.classify_grid(**KW, store=path)
+    assert isinstance(info.value, ValueError)
+    with pytest.raises(ss.StoreError, match=r"chunk-000001\.nc"):
+        ss.store_status(path)
+    assert chunk_files(path) == files  # detected, not deleted or overwritten
+
+    # Deleting the damaged file recomputes that chunk only.
+    victim.unlink()
+    caplog.clear()
+    same(ss.classify_grid(**KW, store=path), reference)
+    assert computed_chunks(caplog.text) == 1
+
+    # A chunk file of another store is detected by its fingerprint.
+    other = tmp_path / "other"
+    ss.classify_grid(**{**KW, "alpha": 0.4}, store=other)
+    (path / "chunk-000002.nc").write_bytes((other / "chunk-000002.nc").read_bytes())
+    with pytest.raises(ss.StoreError, match="fingerprint"):
+        ss.classify_grid(**KW, store=path)
+
+    # A damaged manifest.
+    manifest = path / "manifest.json"
+    manifest.write_text(manifest.read_text()[:100])
+    with pytest.raises(ss.StoreError, match=r"manifest.*unreadable"):
+        ss.classify_grid(**KW, store=path)
+
+
+def test_read_only_directory(tmp_path, reference, caplog, monkeypatch):
+    caplog.set_level(logging.INFO, logger="stickslip_jax")
+    path = tmp_path / "sweep"
+    # Half of the sweep: process 0 of 2 stores chunks 0 and 2, then gives up waiting.
+    with pytest.raises(ss.StoreIncompleteError, match=r"2 chunk\(s\) of other processes"):
+        ss.classify_grid(**KW, store=path, process_index=0, process_count=2, wait=0)
+    files = chunk_files(path)
+    assert sorted(files) == ["chunk-000000.nc", "chunk-000002.nc"]
+
+    mode = path.stat().st_mode
+    path.chmod(stat.S_IRUSR | stat.S_IXUSR)
+    if os.geteuid() == 0:  # root ignores the mode bits: simulate the refusal
+        real = store_module._create_tmp
+
+        def denied(directory, name):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(directory))
+
+        monkeypatch.setattr(store_module, "_create_tmp", denied)
+    try:
+        caplog.clear()
+        with pytest.raises(
+            PermissionError, match=r"2 chunk file\(s\) already in the store are intact"
+        ):
+            ss.classify_grid(**KW, store=path)
+        assert chunk_files(path) == files
+    finally:
+        path.chmod(mode)
+        if os.geteuid() == 0:
+            monkeypatch.setattr(store_module, "_create_tmp", real)
+    caplog.clear()
+    same(ss.classify_grid(**KW, store=path), reference)
+    assert computed_chunks(caplog.text) == 2
+
+    # A complete store can be read from a read-only directory.
+    path.chmod(stat.S_IRUSR | stat.S_IXUSR)
+    try:
+        same(ss.classify_grid(**KW, store=path), reference)
+    finally:
+        path.chmod(mode)
+
+
+@pytest.mark.parametrize("failure", ["enospc", "hdf5"])
+def test_full_disk(tmp_path, reference, caplog, monkeypatch, failure):
+    caplog.set_level(logging.INFO, logger="stickslip_jax")
+    path = tmp_path / "sweep"
+    real = store_module._write_netcdf
+    calls = []
+
+    def full_after_two(ds, tmp, encoding):
+        calls.append(tmp)
+        if len(calls) <= 2:
+            return real(ds, tmp, encoding)
+        Path(tmp).write_bytes(b"\x89HDF\r\n partial")  # what a full disk leaves
+        if failure == "enospc":
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        raise RuntimeError("NetCDF: HDF error")  # netCDF4 reports no errno
+
+    monkeypatch.setattr(store_module, "_write_netcdf", full_after_two)
+    monkeypatch.setattr(
+        store_module.shutil, "disk_usage", lambda p: type("U", (), {"free": 1024})()
+    )
+    with pytest.raises(OSError, match=r"2 chunk file\(s\) already in the store are intact") as info:
+        ss.classify_grid(**KW, store=path)
+    assert info.value.errno == errno.ENOSPC
+    assert "free some disk space" in str(info.value) and "1024 bytes free" in str(info.value)
+    assert sorted(chunk_files(path)) == ["chunk-000000.nc", "chunk-000001.nc"]
+    assert tmp_files(path) == []  # the partial file is removed
+
+    monkeypatch.undo()
+    caplog.clear()
+    same(ss.classify_grid(**KW, store=path), reference)
+    assert computed_chunks(caplog.text) == 2
+
+
+def test_two_processes_split_a_sweep(tmp_path, reference, caplog, subprocess_env):
+    path = tmp_path / "shared"
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                SWEEP_SCRIPT,
+                json.dumps({**KW, "store": str(path), "process_index": i, "process_count": 2}),
+            ],
+            env=subprocess_env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=ROOT,
+        )
+        for i in range(2)
+    ]
+    results = [p.communicate(timeout=300) for p in procs]
+    for p, (out, err) in zip(procs, results, strict=True):
+        assert p.returncode == 0, err
+        assert computed_chunks(err) == 2  # its own chunks only
+        got = json.loads(out)
+        assert got["status"] == reference.status.values.ravel().tolist()
+        np.testing.assert_array_equal(got["divergence"], reference.divergence.values.ravel())
+    for i in range(N_CHUNKS):
+        with xr.open_dataset(path / f"chunk-{i:06d}.nc") as chunk:
+            assert chunk.attrs["process_index"] == i % 2
+    # The combine step: a plain call (or combine_store) computes nothing.
+    caplog.set_level(logging.INFO, logger="stickslip_jax")
+    same(ss.classify_grid(**KW, store=path), reference)
+    assert computed_chunks(caplog.text) == 0
+    same(ss.combine_store(path), reference)
+
+
+def test_incomplete_store_and_process_arguments(tmp_path, reference, caplog):
+    caplog.set_level(logging.INFO, logger="stickslip_jax")
+    path = tmp_path / "sweep"
+    with pytest.raises(
+        ss.StoreIncompleteError, match=r"missing after waiting 0\.2 s \(0, 2\)"
+    ) as e:
+        ss.classify_grid(**KW, store=path, process_index=1, process_count=2, wait=0.2)
+    assert "2 chunks are stored (2 computed in this call)" in str(e.value)
+    with pytest.raises(ss.StoreIncompleteError, match=r"missing 2 of 4 chunks \(0, 2\)"):
+        ss.combine_store(path)
+    assert ss.store_status(path).missing == (0, 2)
+    # process_count=1 repairs it (e.g. after the other process died).
+    caplog.clear()
+    same(ss.classify_grid(**KW, store=path), reference)
+    assert computed_chunks(caplog.text) == 2
+
+    for bad in (
+        {"process_index": 0},
+        {"process_count": 2},
+        {"wait": 1.0},
+    ):
+        with pytest.raises(ValueError, match="give `store=`"):
+            ss.classify_grid(**KW, **bad)
+    for bad, msg in (
+        ({"process_index": 2, "process_count": 2}, "process_index"),
+        ({"process_index": -1, "process_count": 2}, "process_index"),
+        ({"process_count": 0}, "process_count"),
+        ({"process_count": 1.5}, "process_count"),
+        ({"wait": -1}, "wait"),
+    ):
+        with pytest.raises(ValueError, match=msg):
+            ss.classify_grid(**KW, store=tmp_path / "never", **bad)
+    assert not (tmp_path / "never").exists()
+
+
+def test_failure_isolation_summary(tmp_path, capsys):
+    path = tmp_path / "failing"
+    ds = ss.classify_grid(**KW, max_steps=500, store=path, progress=True)
+    err = capsys.readouterr().err
+    status = ds.status.values.ravel()
+    n_ok, n_max = int((status == 0).sum()), int((status == 1).sum())
+    assert n_ok > 0 and n_max > 0 and n_ok + n_max == status.size  # the sweep went on
+    summary = f"8 points: ok {n_ok}, max_steps_reached {n_max}; 4 chunk(s) computed"
+    assert summary in err
+    counts = ss.store_status(path).status_counts
+    assert counts == {
+        "ok": n_ok,
+        "max_steps_reached": n_max,
+        "nonfinite": 0,
+        "escaped": 0,
+        "solver_error": 0,
+    }
+    assert np.isnan(ds.divergence.values[ds.status.values != 0]).all()
+    # Quiet in a log: a line after the first chunk, the last one, the summary.
+    assert len(err.strip().splitlines()) <= 4, err
+    ss.classify_grid(**KW, max_steps=500, store=path, progress=True)
+    assert "resuming: 8/8 points already done" in capsys.readouterr().err
+
+
+class _Tty(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_lines():
+    log = io.StringIO()
+    bar = Progress(1000, stream=log, log_interval=3600, label="sweep")
+    for _ in range(100):
+        bar(10, 1000)
+    bar.finish("1000 points: ok 1000")
+    lines = log.getvalue().splitlines()
+    assert len(lines) == 3  # first chunk, end, summary
+    assert lines[0].startswith("[sweep] 10/1000 points (1%)")
+    assert "points/s" in lines[0] and "ETA" in lines[0]
+    assert lines[1].startswith("[sweep] 1000/1000 points (100%)")
+    assert lines[2] == "[sweep] 1000 points: ok 1000"
+
+    tty = _Tty()
+    bar = Progress(4, stream=tty, refresh=0.0)
+    bar.start(4, initial=2)
+    bar(1)
+    bar(1)
+    text = tty.getvalue()
+    assert "resuming: 2/4 points already done" in text
+    assert "\r[stickslip_jax] |###############     | 3/4" in text
+    assert text.endswith("\n")
+
+    quiet = io.StringIO()
+    bar = Progress(4, stream=quiet, enabled=False)
+    bar(4)
+    bar.finish("done")
+    assert quiet.getvalue() == ""
