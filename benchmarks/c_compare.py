@@ -159,8 +159,10 @@ def compare(c: dict, j: dict) -> dict:
         "c_regular_points": int(c_regular.sum()),
         "chaotic_flags_equal_on_c_regular": f"{int((c_ch == j_ch)[c_regular].all(1).sum())}/"
         f"{int(c_regular.sum())}",
-        "stick_class_equal_on_both_regular": f"{int((cls_c == j['stick_class'])[both_regular].all(1).sum())}/"
-        f"{int(both_regular.sum())}",
+        "stick_class_equal_on_both_regular": (
+            f"{int((cls_c == j['stick_class'])[both_regular].all(1).sum())}/"
+            f"{int(both_regular.sum())}"
+        ),
         "amplitude_rel_diff_both_regular_median": float(np.median(rel)) if rel.size else np.nan,
         "amplitude_rel_diff_both_regular_p99": float(np.percentile(rel, 99))
         if rel.size

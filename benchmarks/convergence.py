@@ -19,9 +19,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-import reference  # noqa: E402
+import reference
 
-import stickslip_jax as ss  # noqa: E402
+import stickslip_jax as ss
 
 POINTS = [(2.5, 30.0, 19.62), (1.5, 0.5, 19.62), (1.4, 29.43, 40.0)]
 

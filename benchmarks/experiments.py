@@ -1,9 +1,11 @@
 """Performance experiments for issue 3: measured variants, no library change.
 
-Each variant runs the same subset of the section (``--subset``: every 4th v0 x all
-T01 = 510 points, one chunk, full protocol) through ``classify_grid`` and reports its
-time, steps and agreement with the baseline (chaotic flags, amplitudes at regular
-points). Variants:
+Each variant runs the same subset of the section (every 4th v0 x all T01 = 510 points,
+one chunk, full protocol; ``--full-section``: all 2040 points; ``--chunk-size N``: chunks
+of N points) through ``classify_grid`` and reports its time, steps and agreement with
+the baseline (chaotic flags, amplitudes at regular points). XLA options are measured by
+running the script twice, with and without ``XLA_FLAGS`` (recorded in the output).
+Variants:
 
 - ``baseline``: ``classify_grid`` as it is.
 - ``unrolled``: ``solver=UnrolledTsit5()``, a drop-in ``diffrax.Tsit5`` subclass whose
@@ -21,6 +23,9 @@ Usage::
     python benchmarks/experiments.py                       # all variants
     python benchmarks/experiments.py --only unrolled --reps 3
     python benchmarks/experiments.py --quick
+    python benchmarks/experiments.py --only baseline,unrolled --full-section --chunk-size 256
+    XLA_FLAGS=--xla_cpu_experimental_ynn_fusion_type=-LIBRARY_FUSION_TYPE_REDUCE \
+        python benchmarks/experiments.py --only baseline,unrolled --full-section --chunk-size 256
 """
 
 from __future__ import annotations
@@ -95,12 +100,18 @@ def make_unrolled_tsit5():
     return UnrolledTsit5()
 
 
+FULL_SECTION = False  # --full-section: all 2040 points instead of the 510-point subset
+CHUNK_SIZE = None  # --chunk-size: points per chunk (default: the whole subset, one chunk)
+
+
 def subset_axes(quick: bool):
     import stickslip_jax as ss
 
     v0, t01 = ss.paper_axis("v0"), ss.paper_axis("T01")
     if quick:
         return v0[::10], t01[::10]
+    if FULL_SECTION:
+        return v0, t01
     return v0[::4], t01
 
 
@@ -108,7 +119,7 @@ def run_variant(name: str, quick: bool, reps: int) -> dict:
     import stickslip_jax as ss
 
     v0, t01 = subset_axes(quick)
-    kw = dict(v0=v0, T01=t01, T02=ss.PAPER_SECTION_T02, chunk_size=v0.size * t01.size)
+    kw = dict(v0=v0, T01=t01, T02=ss.PAPER_SECTION_T02, chunk_size=CHUNK_SIZE or v0.size * t01.size)
     if quick:
         kw.update(t_end=30.0, t_transient=15.0)
     if name == "unrolled":
@@ -215,9 +226,13 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--reps", type=int, default=2)
     ap.add_argument("--only", default="baseline,unrolled,float32,2devices")
+    ap.add_argument("--full-section", action="store_true", help="all 2040 section points")
+    ap.add_argument("--chunk-size", type=int, default=None, help="default: one chunk")
     ap.add_argument("--json", default=None)
     ap.add_argument("--two-device-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    global FULL_SECTION, CHUNK_SIZE
+    FULL_SECTION, CHUNK_SIZE = args.full_section, args.chunk_size
     if args.two_device_child:
         two_device_child(args.quick, args.reps)
         return
@@ -225,7 +240,13 @@ def main(argv=None):
     info = C.machine_info(
         benchmark="experiments",
         points=int(v0.size * t01.size),
-        subset="every 4th v0 x all T01 of the section" if not args.quick else "quick",
+        subset="quick"
+        if args.quick
+        else "the section (2040 points)"
+        if args.full_section
+        else "every 4th v0 x all T01 of the section",
+        chunk_size=args.chunk_size or "one chunk",
+        xla_flags=os.environ.get("XLA_FLAGS", ""),
     )
     C.print_info(info)
     only = args.only.split(",")
@@ -256,7 +277,10 @@ def main(argv=None):
         )
         print(f"  {name}: {r['steady'].median:.2f} s", flush=True)
     if rows:
-        print(f"## variants on {info['points']} points (one chunk), median of {args.reps}")
+        print(
+            f"## variants on {info['points']} points (chunk size {info['chunk_size']}), "
+            f"median of {args.reps}"
+        )
         print(
             C.table(
                 [

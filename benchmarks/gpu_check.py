@@ -186,7 +186,7 @@ def main(argv=None):
     rows = [[k, v] for k, v in agree.items()]
     rows += [["CPU first call (compile + run) [s]", t_cpu], ["GPU first call [s]", t_gpu]]
     if "float32" in args.dtypes:
-        ds32, t32 = timed_run(
+        ds32, _t32 = timed_run(
             lambda: run_on(gpu, small, dtype="float32", chunk_size=n_small, protocol=protocol)
         )
         a32 = agreement(ds32, ds_gpu)
@@ -243,12 +243,12 @@ def main(argv=None):
             continue
         chunk = min(cube_chunk, n_sub)
         _, sub_first = timed_run(
-            lambda dtype=dtype, chunk=chunk: run_on(
+            lambda dtype=dtype, chunk=chunk, sub=sub: run_on(
                 gpu, sub, dtype=dtype, chunk_size=chunk, protocol=protocol
             )
         )
         _, sub_steady = timed_run(
-            lambda dtype=dtype, chunk=chunk: run_on(
+            lambda dtype=dtype, chunk=chunk, sub=sub: run_on(
                 gpu, sub, dtype=dtype, chunk_size=chunk, protocol=protocol
             )
         )

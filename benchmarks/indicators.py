@@ -85,8 +85,8 @@ def machine() -> list[str]:
 SELECTIONS: dict[str, tuple] = {
     "twin (default)": ("twin",),
     "twin + orbit": ("twin", "orbit"),
-    "orbit alone": ("orbit",),
     "lyapunov (300 s)": ("lyapunov",),
+    "lyapunov (300 s, tol 1e-8)": (ss.LyapunovExponent(rtol=1e-8, atol=1e-8),),
     "lyapunov (60 s window)": (ss.LyapunovExponent(time=120.0),),
     "zero_one (500 x 2 s)": ("zero_one",),
     "all four": ("twin", "lyapunov", "orbit", "zero_one"),
@@ -95,31 +95,34 @@ SELECTIONS: dict[str, tuple] = {
 
 def cost(v0, t01, reps: int) -> list[str]:
     n = v0.size * t01.size
+    grid = {"v0": v0, "T01": t01, "T02": 19.62}
     lines = [
         f"Cost on {n} points (T02 = 19.62, v0 = {v0[0]:g}..{v0[-1]:g} x T01 = "
-        f"{t01[0]:g}..{t01[-1]:g}), float64, one chunk; median of {reps} runs after a "
-        "warm-up",
+        f"{t01[0]:g}..{t01[-1]:g}), float64, one chunk; warm-up (compile + run) of every "
+        f"selection, then {reps} rounds over all selections (interleaved, so that a "
+        "varying machine load hits them alike); median per selection",
         "",
-        "| indicators | warm-up (compile + run) [s] | median run [s] | ms / point "
-        "| ratio to twin |",
+        "| indicators | warm-up [s] | median run [s] | ms / point | ratio to twin |",
         "|---|---:|---:|---:|---:|",
     ]
-    base = None
+    warm = {}
     for label, sel in SELECTIONS.items():
         t = time.perf_counter()
-        ss.classify_grid(v0=v0, T01=t01, T02=19.62, indicators=sel)
-        warm = time.perf_counter() - t
-        runs = []
-        for _ in range(reps):
+        ss.classify_grid(**grid, indicators=sel)
+        warm[label] = time.perf_counter() - t
+    runs: dict[str, list[float]] = {label: [] for label in SELECTIONS}
+    for _ in range(reps):
+        for label, sel in SELECTIONS.items():
             t = time.perf_counter()
-            ss.classify_grid(v0=v0, T01=t01, T02=19.62, indicators=sel)
-            runs.append(time.perf_counter() - t)
-        med = statistics.median(runs)
-        base = med if base is None else base
+            ss.classify_grid(**grid, indicators=sel)
+            runs[label].append(time.perf_counter() - t)
+    base = statistics.median(runs["twin (default)"])
+    for label in SELECTIONS:
+        med = statistics.median(runs[label])
         lines.append(
-            f"| {label} | {warm:.1f} | {med:.2f} | {1e3 * med / n:.1f} | {med / base:.2f} |"
+            f"| {label} | {warm[label]:.1f} | {med:.2f} | {1e3 * med / n:.1f} | {med / base:.2f} |"
         )
-        print(lines[-1], flush=True)
+    print("\n".join(lines), flush=True)
     return lines
 
 
@@ -131,9 +134,7 @@ def section(name: str, grid: dict) -> list[str]:
     ds.to_netcdf(BUILD / f"indicators_{name}.nc")
     agr = ss.indicator_agreement(ds)
     desc = ", ".join(
-        f"{k} = {np.min(v):g}..{np.max(v):g} ({np.size(v)})"
-        if np.ndim(v)
-        else f"{k} = {v:g}"
+        f"{k} = {np.min(v):g}..{np.max(v):g} ({np.size(v)})" if np.ndim(v) else f"{k} = {v:g}"
         for k, v in grid.items()
     )
     lines = [f"Section {desc}: {ds.status.size} points, {elapsed:.0f} s (compile + run)", ""]
@@ -161,10 +162,10 @@ def main() -> None:
         v0 = np.round(np.arange(0.1, 4.01, 0.3), 10)
         t0 = np.arange(0.0, 51.0, 5.0)
     if a.only in (None, "cost"):
-        out += cost(cv0, ct01, reps) + [""]
+        out += [*cost(cv0, ct01, reps), ""]
     if a.only in (None, "sections"):
-        out += section("T02_19.62", {"v0": v0, "T01": t0, "T02": 19.62}) + [""]
-        out += section("T01_29.43", {"v0": v0, "T01": 29.43, "T02": t0}) + [""]
+        out += [*section("T02_19.62", {"v0": v0, "T01": t0, "T02": 19.62}), ""]
+        out += [*section("T01_29.43", {"v0": v0, "T01": 29.43, "T02": t0}), ""]
     if a.md is not None:
         a.md.write_text("\n".join(out) + "\n")
 

@@ -24,6 +24,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import subprocess
 from collections import Counter
@@ -122,7 +123,8 @@ def _op_name(line: str) -> str:
     rest = line[i + 3 :]
     if rest.startswith("("):  # tuple type: skip to the matching parenthesis
         depth = 0
-        for j, ch in enumerate(rest):
+        j = 0
+        for j, ch in enumerate(rest):  # noqa: B007 (j is used after the loop)
             depth += ch == "("
             depth -= ch == ")"
             if depth == 0:
@@ -200,6 +202,120 @@ def hlo_text(n: int, dt, protocol, numerics) -> str:
         return _batch.classify_batch.lower(params, protocol, numerics).compile().compiled.as_text()
 
 
+def _category(name: str) -> str:
+    """Coarse class of an XLA CPU thunk by its HLO name."""
+    n = name.lower()
+    if n.startswith("runtime"):
+        return "runtime between thunks (dispatch, host)"
+    if n.startswith("while"):
+        return "while-loop control (self time)"
+    if n.startswith("copy"):
+        return "copy (copy*, copy_bitcast_fusion)"
+    if "dynamic-update-slice" in n or "dynamic_update_slice" in n:
+        return "stage/buffer update (dynamic-update-slice fusions)"
+    if n.startswith("select"):
+        return "select-rooted loop fusions (monitor updates, masking)"
+    if "ynn" in n:
+        return "YNNPACK library fusions (here: the controller's error-norm reduction)"
+    if n.startswith("dot"):
+        return "dot (RK stage linear combinations)"
+    if "concatenate" in n or "transpose" in n:
+        return "concatenate / transpose fusions"
+    return "other fusions (vector field, controller, monitors)"
+
+
+def trace_profile(n: int, dt, protocol, numerics, trace_dir) -> dict:
+    """Per-kernel self time of one steady run of ``n`` identical lanes (JAX profiler).
+
+    XLA's CPU runtime records one event per executed thunk (fusion, copy, while, ...);
+    nested thunks (the bodies of while loops) are events inside their loop's event, so
+    the self time of an event is its duration minus that of its direct children.
+    Kernels executed inside a nested while loop (the Runge-Kutta stage loop inside the
+    step loop) are reported separately from those of the step loop body.
+    """
+    import glob
+    from collections import defaultdict
+
+    import jax
+
+    from stickslip_jax import _batch
+
+    with jax.enable_x64(dt == np.float64):
+        pts = points(n)
+        run = lambda: _batch.run_chunks(pts, protocol, numerics, chunk_size=n, dtype=dt)
+        run()
+        _, w_plain, _ = C.timed(run)
+        with jax.profiler.trace(str(trace_dir)):
+            _, w_traced, _ = C.timed(run)
+    files = sorted(glob.glob(f"{trace_dir}/**/*.xplane.pb", recursive=True), key=os.path.getmtime)
+    pd = jax.profiler.ProfileData.from_file(files[-1])
+    self_ns: dict[str, float] = defaultdict(float)
+    calls: Counter = Counter()
+    depth_ns: dict[str, float] = defaultdict(float)
+    total_kernel_ns = 0.0
+    for plane in pd.planes:
+        if "CPU" not in plane.name:
+            continue
+        for line in plane.lines:
+            if not line.name.startswith("tf_XLAEigen"):
+                continue
+            evs = sorted(
+                ((e.start_ns, e.start_ns + e.duration_ns, e.name) for e in line.events),
+                key=lambda x: (x[0], -x[1]),
+            )
+            stack: list[list] = []  # [end, name, child_ns, n_while_ancestors, duration]
+            out = []
+            for start, end, name in evs:
+                while stack and stack[-1][0] <= start:
+                    out.append((stack.pop(), None))
+                whiles = sum(1 for it in stack if it[1].startswith("while"))
+                if stack:
+                    stack[-1][2] += end - start
+                stack.append([end, name, 0.0, whiles, end - start])
+            while stack:
+                out.append((stack.pop(), None))
+            for (_end, name, child, whiles, dur), _ in out:
+                if name.startswith(("ThunkExecutor", "ThreadExecutor")):
+                    continue  # containers (loop bodies, the program): their gaps are dispatch
+                own = max(dur - child, 0.0)
+                name = name.removeprefix("end: ")
+                base = name.split(".")[0]
+                self_ns[base] += own
+                calls[base] += 1
+                cat = _category(name)
+                level = (
+                    "stage loop (while inside the step loop)"
+                    if whiles >= 2
+                    else "step loop body"
+                    if whiles == 1
+                    else "outside the loops"
+                )
+                depth_ns[f"{cat} | {level}"] += own
+                total_kernel_ns += own
+    by_cat: dict[str, float] = defaultdict(float)
+    gap = w_traced - total_kernel_ns / 1e9
+    depth_ns["runtime between thunks (dispatch, host) | -"] = max(gap, 0.0) * 1e9
+    total_kernel_ns += max(gap, 0.0) * 1e9
+    for key, v in depth_ns.items():
+        by_cat[key.split(" | ")[0]] += v
+    return {
+        "lanes": n,
+        "run_wall_s": w_plain,
+        "traced_run_wall_s": w_traced,
+        "recorded_self_time_s": total_kernel_ns / 1e9,
+        "note": "shares are of the traced run's wall time; 'runtime between thunks' is that "
+        "wall time minus the self time of all recorded thunks",
+        "by_category_s": {k: v / 1e9 for k, v in sorted(by_cat.items(), key=lambda x: -x[1])},
+        "by_category_and_level_s": {
+            k: v / 1e9 for k, v in sorted(depth_ns.items(), key=lambda x: -x[1])
+        },
+        "top_kernels": [
+            {"name": k, "self_s": v / 1e9, "calls": calls[k]}
+            for k, v in sorted(self_ns.items(), key=lambda x: -x[1])[:25]
+        ],
+    }
+
+
 def c_cost_per_attempt(t_end: float, reps: int = 200) -> dict[str, float]:
     """The C reference on POINT, repeated: seconds per attempted step."""
     import c_compare
@@ -245,6 +361,12 @@ def main(argv=None):
     ap.add_argument("--t-end", type=float, default=None)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--dtype", default="float64", choices=["float64", "float32"])
+    ap.add_argument(
+        "--trace",
+        type=int,
+        default=None,
+        help="also profile one run of this many lanes with jax.profiler (per-kernel self time)",
+    )
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     lanes = args.lanes or ([1, 16] if args.quick else [1, 16, 128, 512, 2040])
@@ -288,8 +410,13 @@ def main(argv=None):
         )
         print(f"  lanes {n}: {t.median:.3f} s", flush=True)
     lanes_arr = np.array([r["lanes"] for r in recs], float)
-    cost = np.array([r["per_iteration_s"] for r in recs])
-    b, a = np.polyfit(lanes_arr, cost, 1) if len(recs) > 1 else (np.nan, cost[0])
+    # Fit on the CPU time (the machine is shared: wall time includes waiting for a core),
+    # over 16 <= N <= 512 lanes: beyond, the per-lane cost grows (cache), see the table.
+    cost = np.array([r["cpu_per_lane_iteration_s"] * r["lanes"] for r in recs])
+    sel = (lanes_arr >= 16) & (lanes_arr <= 512)
+    if sel.sum() < 2:
+        sel = np.ones_like(lanes_arr, bool)
+    b, a = np.polyfit(lanes_arr[sel], cost[sel], 1) if sel.sum() > 1 else (np.nan, cost[0])
     try:
         cref = c_cost_per_attempt(t_end)
     except (OSError, subprocess.CalledProcessError) as e:
@@ -311,7 +438,7 @@ def main(argv=None):
         )
     )
     summary = [
-        ["fit per iteration = a + b N: a (fixed overhead) [us]", 1e6 * a],
+        ["fit CPU per iteration = a + b N (16 <= N <= 512): a (fixed overhead) [us]", 1e6 * a],
         ["b (per lane) [ns]", 1e9 * b],
     ]
     if cref:
@@ -322,8 +449,12 @@ def main(argv=None):
             ],
             ["C attempts per point (this horizon)", cref["attempts_per_point"]],
             [
-                "JAX per lane-iteration at the largest N / C per step",
+                "JAX per lane-iteration at the largest N / C per step (wall)",
                 recs[-1]["per_lane_iteration_s"] / cref["wall_per_attempt_s"],
+            ],
+            [
+                "JAX per lane-iteration at the largest N / C per step (CPU)",
+                recs[-1]["cpu_per_lane_iteration_s"] / cref["cpu_per_attempt_s"],
             ],
         ]
     try:
@@ -342,6 +473,43 @@ def main(argv=None):
         loops = None
     print()
     print(C.table(["quantity", "value"], summary))
+    prof = None
+    if args.trace:
+        prof = trace_profile(args.trace, dt, protocol, numerics, C.BUILD / "profile_trace")
+        total = prof["recorded_self_time_s"]
+        print()
+        print(
+            f"## jax.profiler: self time of the XLA CPU thunks, {args.trace} lanes "
+            f"(run {prof['run_wall_s']:.3f} s untraced, {prof['traced_run_wall_s']:.3f} s "
+            f"traced, {total:.3f} s recorded)"
+        )
+        print(
+            C.table(
+                ["category", "self time [s]", "share"],
+                [[k, v, f"{100 * v / total:.1f}%"] for k, v in prof["by_category_s"].items()],
+            )
+        )
+        print()
+        print(
+            C.table(
+                ["category | level", "self time [s]", "share"],
+                [
+                    [k, v, f"{100 * v / total:.1f}%"]
+                    for k, v in prof["by_category_and_level_s"].items()
+                    if v / total > 0.005
+                ],
+            )
+        )
+        print()
+        print(
+            C.table(
+                ["kernel (HLO name, suffix dropped)", "calls", "self time [s]", "share"],
+                [
+                    [k["name"], k["calls"], k["self_s"], f"{100 * k['self_s'] / total:.1f}%"]
+                    for k in prof["top_kernels"]
+                ],
+            )
+        )
     C.save_json(
         args.json,
         {
@@ -349,10 +517,11 @@ def main(argv=None):
             "solve_stats": stats,
             "iterations": iters,
             "lanes": recs,
-            "fit_a_s": a,
-            "fit_b_s": b,
+            "fit_cpu_a_s": a,
+            "fit_cpu_b_s": b,
             "c_reference": cref,
             "hlo_loops": loops,
+            "trace_profile": prof,
         },
     )
 

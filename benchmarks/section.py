@@ -290,7 +290,8 @@ def part_main(args, log: CompileLog, traces: TraceCounter) -> dict:
         ["per point [ms]", 1e3 * steady.median / n.size],
         [
             "n_steps per point: mean / median / min / max",
-            f"{stats['mean']:.0f} / {stats['median']:.0f} / {stats['min']:.0f} / {stats['max']:.0f}",
+            f"{stats['mean']:.0f} / {stats['median']:.0f} / "
+            f"{stats['min']:.0f} / {stats['max']:.0f}",
         ],
         [
             "lane utilisation mean(n)/max(n): per chunk / aggregate",

@@ -27,6 +27,10 @@ from ._classify import (
     classify_grid as classify_grid,
     paper_axis as paper_axis,
 )
+from ._gradients import (
+    amplitudes as amplitudes,
+    sensitivity_map as sensitivity_map,
+)
 from ._indicators import (
     STATUS_MEANINGS as STATUS_MEANINGS,
     STICK_CLASS_MEANINGS as STICK_CLASS_MEANINGS,

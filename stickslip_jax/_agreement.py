@@ -21,9 +21,11 @@ __all__ = [
 ]
 
 #: Lyapunov exponent [1/s] above which a point counts as chaotic. Finite-time exponents
-#: of periodic points over the paper's 60 s window (Benettin, tolerances 1e-10) lie
-#: within about +-0.01 s-1 of zero; the chaotic points of the paper's sections have
-#: 0.02 .. 0.2 s-1.
+#: of periodic points over the default 300 s of :class:`~stickslip_jax.LyapunovExponent`
+#: lie within a few 1e-3 s-1 of zero (0 .. 0.004 s-1 at the paper's regular points of
+#: Figs. 9-11); the chaotic points of the paper's sections have 0.02 .. 0.15 s-1 (0.039
+#: at Fig. 7). Over the paper's 60 s window the periodic ones reach 0.015 s-1 and no
+#: threshold separates them.
 DEFAULT_LYAPUNOV_THRESHOLD: float = 0.01
 
 #: The 0-1 test's K above which a point counts as chaotic (K is near 0 for regular
@@ -47,7 +49,7 @@ class Agreement:
 
     - ``indicators``: the indicators compared, in the order
       ``twin, lyapunov, orbit, zero_one``.
-    - ``n_points``: points compared (``status == 0``); ``n_excluded``: failed points.
+    - ``n_points``: points compared (no failed solve); ``n_excluded``: failed points.
     - ``reduction``: how per-oscillator verdicts become one per point:
       ``"either oscillator"``
       (chaotic if either oscillator is) or ``"oscillator 1"`` / ``"oscillator 2"``.
@@ -141,7 +143,8 @@ def indicator_agreement(
     Verdicts: ``twin``: ``chaotic``; ``lyapunov``: ``lyapunov > lyapunov_threshold``
     [1/s]; ``orbit``: ``orbit_chaotic``; ``zero_one``: ``zero_one > zero_one_threshold``.
     Every indicator whose variable is in ``ds`` is compared with every other one; only
-    points with ``status == 0`` count. Per-oscillator verdicts are combined with "either
+    points with ``status == 0`` (and ``lyapunov_status == 0``, ``zero_one_status == 0``
+    where those indicators are compared) count. Per-oscillator verdicts are combined with "either
     oscillator" (``oscillator=None``) or taken for ``oscillator`` 1 or 2.
 
     Returns an :class:`Agreement`; ``print(result)`` shows the table.
@@ -149,8 +152,8 @@ def indicator_agreement(
     Example:
 
     >>> import numpy as np, stickslip_jax as ss
-    >>> ds = ss.classify_grid(v0=np.array([0.7, 2.5]), T01=40.0, T02=19.62,
-    ...                       indicators=("twin", "lyapunov"))
+    >>> ds = ss.classify_grid(v0=np.array([1.0, 2.5]), T01=30.0, T02=19.62,
+    ...                       indicators=("twin", "lyapunov"))  # Figs. 7 and 9
     >>> ss.indicator_agreement(ds).fraction_agreeing["twin", "lyapunov"]
     1.0
     """
@@ -188,10 +191,10 @@ def indicator_agreement(
         else:
             var = var != 0
         verdicts[k] = flat(var).astype(bool)
-    if "status" in ds:
-        ok = flat(ds["status"] == 0).astype(bool)
-    else:
-        ok = np.ones_like(next(iter(verdicts.values())), dtype=bool)
+    ok = np.ones_like(next(iter(verdicts.values())), dtype=bool)
+    for name in ("status", *(f"{k}_status" for k in present)):
+        if name in ds:
+            ok &= flat(ds[name] == 0).astype(bool)
 
     confusion, agree, kappa = {}, {}, {}
     for a, b in itertools.combinations(present, 2):

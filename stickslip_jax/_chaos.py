@@ -63,10 +63,12 @@ INDICATOR_NAMES: tuple[str, ...] = ("twin", "lyapunov", "orbit", "zero_one")
 
 #: Default initial separation of Benettin's method, per dtype.
 DEFAULT_SEPARATION: dict[str, float] = {"float64": 1e-8, "float32": 1e-3}
-#: Default tolerances of the Benettin solve, per dtype (tighter than the twin test's:
-#: at ``1e-8`` the finite-time exponents of periodic stick-slip orbits scatter up to
-#: ``0.1 s-1`` because the step-end handling of stick entries perturbs the separation;
-#: at ``1e-10`` they are within ``0.01 s-1`` of zero, see the README).
+#: Default tolerances of the Benettin solve, per dtype: tighter than the twin test's
+#: ``1e-8``, so that the local error of each step stays far below the separation
+#: ``d0 = 1e-8``. (Measured over 300 s: the regular points of the paper's Figs. 9-11
+#: give ``|lambda| <= 0.004 s-1`` at both ``1e-8`` and ``1e-10``; the chaotic point of
+#: Fig. 7 gives 0.064 and 0.039 s-1, finite-time exponents of two trajectories that
+#: separate; ``1e-8`` costs 0.75 times as much, see ``benchmarks/indicators.py``.)
 DEFAULT_LYAPUNOV_TOL: dict[str, float] = {"float64": 1e-10, "float32": 1e-6}
 #: Default accumulation time of the Benettin solve after its transient [s].
 DEFAULT_LYAPUNOV_DURATION: float = 300.0
@@ -261,6 +263,18 @@ def lyapunov_exponent(
     y0 = jnp.asarray(y0)
     if y0.ndim != 1:
         raise ValueError(f"`y0` must be a 1-D array, got shape {y0.shape}.")
+    static = {"t_transient": t_transient, "t_end": t_end, "renormalisation": renormalisation}
+    static = {k: float(v) for k, v in static.items() if isinstance(v, int | float)}
+    if (
+        "t_transient" in static
+        and "t_end" in static
+        and not 0 <= static["t_transient"] < static["t_end"]
+    ):
+        raise ValueError(
+            f"need 0 <= t_transient < t_end, got {static['t_transient']} and {static['t_end']}."
+        )
+    if static.get("renormalisation", 1.0) <= 0:
+        raise ValueError(f"`renormalisation` must be positive, got {renormalisation!r}.")
     dtype = y0.dtype
     direction = jnp.ones_like(y0) if direction is None else jnp.asarray(direction, dtype)
     direction = direction / _norm(direction)
@@ -575,8 +589,17 @@ class LyapunovExponent(AbstractIndicator):
     - ``rtol``, ``atol``: tolerances of this solve; default ``1e-10`` in float64
       (``1e-6`` in float32), tighter than the twin test's ``1e-8``.
 
-    Cost: one solve of two copies over ``[0, time]`` at the tighter tolerance, about
-    the cost of the twin test's two solves (see ``benchmarks/indicators.py``).
+    Cost: one solve of two copies over ``[0, time]`` at the tighter tolerance (plus
+    the nominal solve every selection makes): on 48 points of the paper's section on
+    2 CPU cores, 3.2 times the twin test alone by default, 2.4 times at
+    ``rtol = atol = 1e-8`` and 1.4 times over the 60 s window (``time = 120``), where
+    it does not separate periodic from chaotic points (see ``benchmarks/indicators.py``).
+
+    Over the longer record it also finds chaos that sets in after the paper's window:
+    on the coarse sections 13 points have ``lambda > 0.01 s-1`` but twin-test
+    divergences below ``alpha``; at (0.1, 35, 19.62), (0.1, 40, 19.62) and (3.4, 40,
+    19.62) the exact reference confirms that a ``1e-9`` separation grows at 0.05-0.07
+    s-1, but exceeds ``1e-6`` only after 150-210 s.
     """
 
     name: ClassVar[str] = "lyapunov"
@@ -686,6 +709,15 @@ class OrbitTest(AbstractIndicator):
       regular; and a long-period orbit the window does not close gives false
       positives. Kept for comparison (see the README).
 
+    **Sensitivity.** The test is blind to the phase drift along the orbit, which in a
+    weakly chaotic flow is where the twin diverges first, so it needs the *transverse*
+    divergence to reach ``alpha A_i`` within the window. On the coarse sections of
+    ``benchmarks/indicators.py`` it calls chaotic every point with a Lyapunov exponent
+    above 0.08 s-1 (15 of 15) but only 12 of the 29 with 0.01 .. 0.08 s-1; e.g. at
+    ``(0.7, 15, 19.62)`` the exact reference gives ``D = (0.89, 0.59)``, a separation
+    growing at 0.059 s-1 and a phase-aligned ``O = (0.17, 0.17)``: weak chaos that the
+    window shows mostly as a phase drift.
+
     Outputs ``orbit_divergence`` (``O_i``, per oscillator), ``orbit_chaotic``
     (``O_i > alpha``, the same threshold as the twin test) and ``orbit_phase_shift``
     (``tau`` [s], per point; NaN for ``metric="set"``).
@@ -757,14 +789,27 @@ class ZeroOneTest(AbstractIndicator):
 
     **The sampling step matters.** The test assumes that the samples decorrelate:
     sampling a continuous flow much faster than its oscillations makes ``phi`` look
-    smooth and gives ``K`` near 0 even for chaos (on the paper's sections, steps of
-    0.125-0.25 s give ``K < 0.1`` at points with ``lambda ~ 0.1 s-1``). The default step
-    of 2 s is of the order of the oscillation period (``2 pi / omega``, 2-4 s here);
-    with it ``K > 0.9`` at the chaotic points and ``K < 0.2`` at periodic ones. The test
-    also needs a long record: the default 500 samples span 1000 s after the transient,
-    far beyond the paper's 60 s window (which sampled at 2 s gives 30 samples, too few).
-    The verdict is about that record, so transient chaos that dies out within it counts
-    as regular.
+    smooth and gives ``K`` near 0 even for chaos (a step of 0.25 s, 4000 samples,
+    gives ``K = 0.04 .. 0.26`` at three points of the section T02 = 19.62 with
+    ``lambda = 0.12 .. 0.15 s-1``, where the default gives 0.89 .. 0.99). The default step
+    of 2 s is of the order of the oscillation period (``2 pi / omega``, 2-4 s here):
+    with it ``K < 0.15`` at the paper's regular points of Figs. 9-11, and at the 15
+    points of the coarse sections with ``lambda > 0.08 s-1`` the larger ``K_i`` is
+    0.70 .. 0.99 (above 0.89 at 14). The test also needs a long record:
+    the default 500 samples span 1000 s after the transient, far beyond the paper's
+    60 s window (which sampled at 2 s gives 30 samples, too few). The verdict is about
+    that record, so transient chaos that dies out within it counts as regular.
+
+    **Known false positives.** A periodic orbit whose period is long compared with the
+    lag range ``ncut * sampling_step`` (100 s by default), or whose sampled sequence
+    aliases to a slow drift, looks like diffusion and gets ``K`` near 1. On the coarse
+    sections of ``benchmarks/indicators.py`` (154 points each) the 0-1 test alone calls
+    4 (T02 = 19.62) and 17 (T01 = 29.43) points chaotic that the twin, orbit and
+    Lyapunov indicators all call regular, mostly at slow belt speeds (``v0 = 0.1``,
+    stick phases over 5 s) and at ``v0 = 1.3 .. 1.9``; at two of them, (0.1, 29.43, 45)
+    (``K = 0.98``) and (1.6, 29.43, 30) (``K = 0.79``), the exact event-driven
+    reference shows that a ``1e-9`` separation does not grow over 420 s. Use it as a
+    cross-check of the other indicators rather than alone.
 
     **Options:** ``samples`` (static, default 500), ``sampling_step`` [s] (default 2),
     ``transient`` [s] (default the protocol's ``t_transient``), ``n_c`` (static, default

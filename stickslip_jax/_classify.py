@@ -132,14 +132,18 @@ def classify_grid(
     - ``"twin"`` (:class:`~stickslip_jax.TwinTest`): the paper's test above.
     - ``"lyapunov"`` (:class:`~stickslip_jax.LyapunovExponent`): Benettin's largest
       Lyapunov exponent on the same non-smooth flow, ``lyapunov`` [s-1] per point
-      (default over the same window, tolerances ``1e-10``).
+      (default over 300 s after the transient, tolerances ``1e-10``), with its own
+      ``lyapunov_status``.
     - ``"orbit"`` (:class:`~stickslip_jax.OrbitTest`): our phase-aware twin test, the
       twin's divergence from the nominal orbit up to a phase shift,
       ``orbit_divergence`` and ``orbit_chaotic`` (``> alpha``) per oscillator,
       ``orbit_phase_shift`` [s] per point.
     - ``"zero_one"`` (:class:`~stickslip_jax.ZeroOneTest`): the 0-1 test for chaos on
       ``x_i`` sampled every 2 s over 1000 s after the transient, ``zero_one`` (K) per
-      oscillator.
+      oscillator, with its own ``zero_one_status``.
+
+    A failure of the longer Lyapunov or 0-1 solve sets only that indicator to NaN (its
+    ``*_status`` says why); ``status`` is that of the twin-test solves.
 
     Without ``"twin"``, ``divergence``, ``chaotic`` and ``hyperchaotic`` are left out.
     :func:`~stickslip_jax.indicator_agreement` tabulates how the indicators agree.

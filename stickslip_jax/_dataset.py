@@ -98,6 +98,16 @@ VARIABLE_ATTRS: dict[str, dict] = {
         "valid_min": 0.0,
         "valid_max": 1.0,
     },
+    "lyapunov_status": {
+        "long_name": "solver status of the Lyapunov (Benettin) solve",
+        "units": "1",
+        **_flags(STATUS_MEANINGS),
+    },
+    "zero_one_status": {
+        "long_name": "solver status of the 0-1 test's solve",
+        "units": "1",
+        **_flags(STATUS_MEANINGS),
+    },
 }
 
 PER_OSCILLATOR = (

@@ -162,12 +162,17 @@ def classify_point(params: Params, protocol: Protocol, numerics: Numerics) -> di
 
     Returns a dict of arrays: per oscillator (shape ``(2,)``) ``amplitude``,
     ``max_stick_time``, ``stick_count``, ``stick_fraction``, ``stick_class``,
-    ``brief_stick``; per point ``status`` (the first failure among all solves) and
-    ``n_steps`` (accepted steps of the nominal and twin solves). Per indicator of
+    ``brief_stick``; per point ``status`` (the first failure of the nominal and twin
+    solves) and ``n_steps`` (accepted steps of the nominal and twin solves). Per
+    indicator of
     ``numerics.indicators``: ``"twin"`` ``divergence``, ``chaotic`` (per oscillator),
-    ``hyperchaotic``; ``"lyapunov"`` ``lyapunov``; ``"orbit"`` ``orbit_divergence``,
-    ``orbit_chaotic`` (per oscillator), ``orbit_phase_shift``; ``"zero_one"``
-    ``zero_one`` (per oscillator).
+    ``hyperchaotic``; ``"lyapunov"`` ``lyapunov`` and ``lyapunov_status``; ``"orbit"``
+    ``orbit_divergence``, ``orbit_chaotic`` (per oscillator), ``orbit_phase_shift``;
+    ``"zero_one"`` ``zero_one`` (per oscillator) and ``zero_one_status``.
+
+    ``status`` covers the nominal and twin solves (which ``"orbit"`` shares); the
+    separate solves of ``"lyapunov"`` and ``"zero_one"`` have their own status, and a
+    failure there sets only their own output to NaN.
     """
     indicators = numerics.indicators
     twin_test = find_indicator(indicators, "twin")
@@ -208,14 +213,18 @@ def classify_point(params: Params, protocol: Protocol, numerics: Numerics) -> di
             floats["orbit_divergence"] = out["orbit_divergence"]
             floats["orbit_phase_shift"] = out["orbit_phase_shift"]
             flags["orbit_chaotic"] = out["orbit_chaotic"]
-    if lyap is not None:
-        out, solve = lyap.compute(q0, args, numerics)
-        statuses.append(status_of(solve))
-        floats.update(out)
-    if zero_one is not None:
-        out, solve = zero_one.compute(q0, args, numerics)
-        statuses.append(status_of(solve))
-        floats.update(out)
+    # The Lyapunov and 0-1 solves are separate and longer: a failure there (e.g. the
+    # step budget of a 1000 s solve) is reported in their own status and NaNs only
+    # their own output, so the twin test's results of the point are kept.
+    own_status: dict[str, Array] = {}
+    for ind in (lyap, zero_one):
+        if ind is None:
+            continue
+        out, solve = ind.compute(q0, args, numerics)
+        st = status_of(solve)
+        own_status[f"{ind.name}_status"] = st
+        nan_own = jnp.asarray(jnp.nan, q0.dtype)
+        floats.update({k: jnp.where(st != 0, nan_own, v) for k, v in out.items()})
 
     longest = sticks["longest"]
     stick_class = jnp.where(
@@ -249,4 +258,5 @@ def classify_point(params: Params, protocol: Protocol, numerics: Numerics) -> di
     }
     result.update({k: fl(v) for k, v in floats.items()})
     result.update({k: flag(v) for k, v in flags.items()})
+    result.update(own_status)
     return result
