@@ -38,7 +38,15 @@ from ._model import PARAMETER_NAMES, Params
 from ._progress import Progress, format_counts
 from ._sharding import batch_runner
 
-__all__ = ["BYTES_PER_POINT", "chunk_size_for", "classify_batch", "iter_chunks", "run_chunks"]
+__all__ = [
+    "BYTES_PER_POINT",
+    "CPU_CHUNK_POINTS",
+    "chunk_size_for",
+    "classify_batch",
+    "default_max_chunk_points",
+    "iter_chunks",
+    "run_chunks",
+]
 
 logger = logging.getLogger("stickslip_jax")
 
@@ -46,6 +54,13 @@ logger = logging.getLogger("stickslip_jax")
 #: the vmapped while-loop buffers and the outputs), measured on the CPU with the default
 #: Tsit5 solver; used to turn a memory budget into a chunk size.
 BYTES_PER_POINT: int = 16 * 1024
+
+#: Default cap on the points of one chunk, per local device, on CPU backends. A vmapped
+#: adaptive solve steps every lane until the slowest one finishes, so smaller chunks
+#: waste fewer lane-steps: on the paper's section (2040 points, 2 cores) chunks of 256
+#: take 24 s of CPU time against 51 s for one chunk of 2040 (benchmarks/RESULTS.md).
+#: Accelerators want large batches, so there only the memory budget limits a chunk.
+CPU_CHUNK_POINTS: int = 256
 
 #: Environment variable of the test hook (see the module docstring).
 TEST_SLEEP_ENV = "STICKSLIP_JAX_TEST_CHUNK_SLEEP"
@@ -59,8 +74,13 @@ def chunk_size_for(
     chunk_size: int | None,
     memory_budget: float,
     bytes_per_point: int = BYTES_PER_POINT,
+    max_points: int | None = None,
 ) -> int:
-    """Points per chunk: ``chunk_size`` when given, else what fits ``memory_budget``."""
+    """Points per chunk: ``chunk_size`` when given, else what fits ``memory_budget``.
+
+    ``max_points`` caps the default (``None``: :func:`default_max_chunk_points`); it does
+    not apply to an explicit ``chunk_size``.
+    """
     if chunk_size is not None:
         if not (
             isinstance(chunk_size, int | np.integer)
@@ -74,7 +94,16 @@ def chunk_size_for(
             f"`memory_budget` must be a positive number of bytes, got {memory_budget!r}."
         )
     fit = max(1, int(memory_budget // bytes_per_point))
-    return int(min(fit, n_points))
+    cap = default_max_chunk_points() if max_points is None else max_points
+    return int(min(fit, n_points, cap))
+
+
+def default_max_chunk_points() -> int:
+    """The default cap of a chunk: ``CPU_CHUNK_POINTS`` per local device on CPU backends,
+    no cap on accelerators (GPU, TPU)."""
+    if jax.default_backend() == "cpu":
+        return CPU_CHUNK_POINTS * jax.local_device_count()
+    return 2**62
 
 
 @eqx.filter_jit
