@@ -231,7 +231,10 @@ def trace_profile(n: int, dt, protocol, numerics, trace_dir) -> dict:
     nested thunks (the bodies of while loops) are events inside their loop's event, so
     the self time of an event is its duration minus that of its direct children.
     Kernels executed inside a nested while loop (the Runge-Kutta stage loop inside the
-    step loop) are reported separately from those of the step loop body.
+    step loop) are reported separately from those of the step loop body. The levels
+    rely on the nesting recorded on one thread: when a loop's own event is recorded on
+    another thread, its body's kernels show one level too high (e.g. step-loop kernels
+    as "outside the loops"); the per-kernel and per-category figures do not depend on it.
     """
     import glob
     from collections import defaultdict
