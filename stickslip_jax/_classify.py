@@ -158,11 +158,11 @@ def classify_grid(
 
     **Execution:** ``chunk_size`` points per vmapped batch (default: as many as fit
     ``memory_budget`` bytes, at most 256 per local device on a CPU backend, where a
-    vmapped adaptive solve wastes fewer lane-steps in smaller batches), ``progress`` prints points done, rate and ETA to stderr
-    (rewritten in place on a terminal; in a log, a line at most every 30 s) and at the
-    end the number of points per status. Each chunk is split across all local JAX
-    devices (padded to a multiple of their number); the results are the same as on one
-    device.
+    vmapped adaptive solve wastes fewer lane-steps in smaller batches), ``progress``
+    prints points done, rate and ETA to stderr (rewritten in place on a terminal; in a
+    log, a line at most every 30 s) and at the end the number of points per status.
+    Each chunk is split across all local JAX devices (padded to a multiple of their
+    number); the results are the same as on one device.
 
     **Store** (long sweeps that survive a kill, a full disk or a pre-empted job):
 

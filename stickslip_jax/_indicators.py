@@ -164,11 +164,11 @@ def classify_point(params: Params, protocol: Protocol, numerics: Numerics) -> di
     ``max_stick_time``, ``stick_count``, ``stick_fraction``, ``stick_class``,
     ``brief_stick``; per point ``status`` (the first failure of the nominal and twin
     solves) and ``n_steps`` (accepted steps of the nominal and twin solves). Per
-    indicator of
-    ``numerics.indicators``: ``"twin"`` ``divergence``, ``chaotic`` (per oscillator),
-    ``hyperchaotic``; ``"lyapunov"`` ``lyapunov`` and ``lyapunov_status``; ``"orbit"``
-    ``orbit_divergence``, ``orbit_chaotic`` (per oscillator), ``orbit_phase_shift``;
-    ``"zero_one"`` ``zero_one`` (per oscillator) and ``zero_one_status``.
+    indicator of ``numerics.indicators``: ``"twin"`` ``divergence``, ``chaotic`` (per
+    oscillator), ``hyperchaotic``; ``"lyapunov"`` ``lyapunov`` and ``lyapunov_status``;
+    ``"orbit"`` ``orbit_divergence``, ``orbit_chaotic`` (per oscillator),
+    ``orbit_phase_shift``; ``"zero_one"`` ``zero_one`` (per oscillator) and
+    ``zero_one_status``.
 
     ``status`` covers the nominal and twin solves (which ``"orbit"`` shares); the
     separate solves of ``"lyapunov"`` and ``"zero_one"`` have their own status, and a
