@@ -10,13 +10,48 @@ gives the paper's other section, over ``v0`` x ``T02``.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "parse_range", "summary"]
+__all__ = ["init_cpu_devices", "main", "parse_range", "summary"]
+
+_DEVICE_COUNT_FLAG = "--xla_force_host_platform_device_count"
+
+
+def _available_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def init_cpu_devices(n: int) -> int:
+    """Start JAX with ``n`` CPU devices, one per core, and return the local device count.
+
+    ``classify_grid`` splits every chunk over all local devices (``shard_map``), and a
+    CPU device runs its while-loop on one core, so on a CPU ``n`` devices use ``n``
+    cores (the section: 11.4 s with 2 devices against 25.9 s with 1, on 2 cores, same
+    results; benchmarks/RESULTS.md). XLA reads the device count when the backend starts,
+    so this sets ``XLA_FLAGS`` only for that moment, and does nothing when JAX has
+    already started, when ``XLA_FLAGS`` already sets a device count, or for ``n <= 1``.
+    On a GPU machine it only adds CPU devices; the GPU stays the default backend.
+    """
+    import jax
+
+    old = os.environ.get("XLA_FLAGS")
+    if n > 1 and _DEVICE_COUNT_FLAG not in (old or ""):
+        os.environ["XLA_FLAGS"] = f"{old or ''} {_DEVICE_COUNT_FLAG}={n}".strip()
+    try:
+        return jax.local_device_count()
+    finally:
+        if old is None:
+            os.environ.pop("XLA_FLAGS", None)
+        else:
+            os.environ["XLA_FLAGS"] = old
 
 
 def parse_range(text: str) -> np.ndarray:
@@ -111,9 +146,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dtype", choices=("float64", "float32"), default="float64")
     parser.add_argument("--rtol", type=float, default=None)
     parser.add_argument("--atol", type=float, default=None)
+    parser.add_argument(
+        "--cpu-devices",
+        type=int,
+        default=_available_cores(),
+        help="JAX CPU devices to shard the sweep over, one per core "
+        "(default: the cores available, here %(default)s; 1: one device)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="do not show progress")
     parser.add_argument("--no-plot", action="store_true", help="do not write the PNG map")
     args = parser.parse_args(argv)
+    if args.cpu_devices < 1:
+        parser.error(f"--cpu-devices must be at least 1, got {args.cpu_devices}")
+    devices = init_cpu_devices(args.cpu_devices)
 
     import stickslip_jax as ss
 
@@ -125,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"stickslip_jax {ss.__version__}: section {fixed} = {value}, "
         f"v0 {v0[0]}..{v0[-1]} ({len(v0)}) x {swept} {t0[0]}..{t0[-1]} ({len(t0)}) "
-        f"= {len(v0) * len(t0)} points",
+        f"= {len(v0) * len(t0)} points on {devices} device(s)",
         flush=True,
     )
     start = time.perf_counter()

@@ -1,8 +1,12 @@
 """The public API and the Dataset contract of classify_grid and simulate."""
 
 import json
+import os
+import subprocess
+import sys
 
 import diffrax
+import jax
 import numpy as np
 import pytest
 import xarray as xr
@@ -240,3 +244,35 @@ def test_regularisation_checks():
     with pytest.raises(ValueError, match="band"):
         ss.Regularisation(band=float("nan"))
     assert ss.Regularisation().band == 1e-5
+
+
+def test_main_job_shards_over_cpu_devices(tmp_path):
+    """The CLI starts JAX with one CPU device per core; the results equal one device's."""
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    env["JAX_PLATFORMS"] = "cpu"
+    out = {}
+    for n in (1, 2):
+        command = [sys.executable, "-m", "stickslip_jax", "--v0", "1.0,2.5", "--T0", "0.5,30"]
+        command += ["--output", str(tmp_path / str(n)), "--no-plot", "--no-progress"]
+        command += ["--cpu-devices", str(n)]
+        run = subprocess.run(
+            command,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=600,
+            check=True,
+        )
+        assert f"points on {n} device(s)" in run.stdout
+        out[n] = xr.load_dataset(tmp_path / str(n) / "section_T02_19.62.nc")
+    for name, var in out[1].data_vars.items():
+        np.testing.assert_allclose(out[2][name].values, var.values, rtol=1e-10, err_msg=name)
+
+
+def test_init_cpu_devices_leaves_the_environment_alone(monkeypatch):
+    from stickslip_jax.__main__ import init_cpu_devices
+
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_thunk_runtime=true")
+    n = init_cpu_devices(4)  # JAX already started in this process: no effect
+    assert n == jax.local_device_count()
+    assert os.environ["XLA_FLAGS"] == "--xla_cpu_use_thunk_runtime=true"
