@@ -44,6 +44,19 @@ def paper_axis(name: str) -> np.ndarray:
     raise ValueError(f"no paper axis for {name!r}")
 
 
+def grid_values(v0, T01, T02, **others) -> dict:
+    """The parameter values of a grid call: ``v0 = T01 = T02 = None`` is the main job's
+    section (``paper_axis`` x ``paper_axis`` at ``T02 = 19.62``); otherwise a ``None``
+    of the three takes its ``DEFAULT_PARAMETERS`` value. ``others``: the other model
+    parameters, as given."""
+    if v0 is None and T01 is None and T02 is None:
+        given = {"v0": paper_axis("v0"), "T01": paper_axis("T01"), "T02": PAPER_SECTION_T02}
+    else:
+        given = {"v0": v0, "T01": T01, "T02": T02}
+        given = {k: DEFAULT_PARAMETERS[k] if v is None else v for k, v in given.items()}
+    return {**given, **others}
+
+
 _VALID = (
     "m1, m2, k1, k2, vstar1, vstar2, y0, t_end, t_transient, alpha, delta, perturbation, "
     "twin_components, solver, rtol, atol, max_steps, regularisation, escape_radius, dtype, "
@@ -203,12 +216,7 @@ def classify_grid(
     """
     check_unknown("classify_grid", unknown, _VALID)
     dt = resolve_dtype(dtype)
-    given = {"v0": v0, "T01": T01, "T02": T02}
-    if v0 is None and T01 is None and T02 is None:
-        given = {"v0": paper_axis("v0"), "T01": paper_axis("T01"), "T02": PAPER_SECTION_T02}
-    else:
-        given = {k: DEFAULT_PARAMETERS[k] if v is None else v for k, v in given.items()}
-    values = {**given, "m1": m1, "m2": m2, "k1": k1, "k2": k2, "vstar1": vstar1, "vstar2": vstar2}
+    values = grid_values(v0, T01, T02, m1=m1, m2=m2, k1=k1, k2=k2, vstar1=vstar1, vstar2=vstar2)
     grid = make_grid(values)
     if not isinstance(progress, bool):
         raise ValueError(f"`progress` must be True or False, got {progress!r}.")

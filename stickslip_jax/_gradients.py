@@ -103,10 +103,11 @@ import optimistix as optx
 import xarray as xr
 from jaxtyping import Array, ArrayLike, Float
 
-from ._classify import classify_grid
+from ._classify import classify_grid, grid_values
 from ._dataset import VARIABLE_ATTRS, global_attrs, parameter_coords
 from ._grid import make_grid
 from ._model import DEFAULT_PARAMETERS, DEFAULT_Y0, PARAMETER_ATTRS, PARAMETER_NAMES
+from ._options import positive_number
 
 __all__ = [
     "AMPLITUDE_STATUS_MEANINGS",
@@ -222,16 +223,6 @@ def _soft_max(x: Float[Array, " n"], tau) -> Float[Array, ""]:
 # --------------------------------------------------------------------------------------
 
 
-def _check_positive_float(name: str, value) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"`{name}` must be a positive number, got {value!r}.") from e
-    if not (math.isfinite(out) and out > 0):
-        raise ValueError(f"`{name}` must be positive and finite, got {value!r}.")
-    return out
-
-
 def _is_concrete(value) -> bool:
     return not isinstance(value, jax.core.Tracer)
 
@@ -284,7 +275,7 @@ def _make_config(
     measure,
     softness,
 ) -> _Config:
-    t_end = _check_positive_float("t_end", t_end)
+    t_end = positive_number("t_end", t_end)
     try:
         t_transient = float(t_transient)
     except (TypeError, ValueError) as e:
@@ -293,18 +284,18 @@ def _make_config(
         raise ValueError(
             f"need 0 <= t_transient < t_end, got t_transient={t_transient!r}, t_end={t_end!r}."
         )
-    dt_sample = _check_positive_float("dt_sample", dt_sample)
+    dt_sample = positive_number("dt_sample", dt_sample)
     n = round((t_end - t_transient) / dt_sample)
     if n < 2:
         raise ValueError(
             f"`dt_sample` = {dt_sample} leaves fewer than 3 samples in the window "
             f"[{t_transient}, {t_end}]."
         )
-    smoothing = _check_positive_float("smoothing", smoothing)
+    smoothing = positive_number("smoothing", smoothing)
     if smoothing >= 1:
         raise ValueError(f"`smoothing` must lie in (0, 1) [m/s], got {smoothing!r}.")
-    rtol = _check_positive_float("rtol", rtol)
-    atol = _check_positive_float("atol", atol)
+    rtol = positive_number("rtol", rtol)
+    atol = positive_number("atol", atol)
     if not (isinstance(max_steps, int | np.integer) and not isinstance(max_steps, bool)):
         raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
     if max_steps <= 0:
@@ -313,7 +304,7 @@ def _make_config(
         raise ValueError(f"`adjoint` must be one of {_ADJOINTS}, got {adjoint!r}.")
     if measure not in _MEASURES:
         raise ValueError(f"`measure` must be one of {_MEASURES}, got {measure!r}.")
-    softness = _check_positive_float("softness", softness)
+    softness = positive_number("softness", softness)
     return _Config(
         t_end=t_end,
         t_transient=t_transient,
@@ -596,14 +587,7 @@ def sensitivity_map(
     wrt_t = (wrt,) if isinstance(wrt, str) else tuple(wrt)
     if not wrt_t or any(w not in PARAMETER_NAMES for w in wrt_t) or len(set(wrt_t)) != len(wrt_t):
         raise ValueError(f"`wrt` must be distinct names from {PARAMETER_NAMES}, got {wrt!r}.")
-    given = {"v0": v0, "T01": T01, "T02": T02}
-    if v0 is None and T01 is None and T02 is None:
-        from ._classify import PAPER_SECTION_T02, paper_axis
-
-        given = {"v0": paper_axis("v0"), "T01": paper_axis("T01"), "T02": PAPER_SECTION_T02}
-    else:
-        given = {k: DEFAULT_PARAMETERS[k] if v is None else v for k, v in given.items()}
-    values = {**given, "m1": m1, "m2": m2, "k1": k1, "k2": k2, "vstar1": vstar1, "vstar2": vstar2}
+    values = grid_values(v0, T01, T02, m1=m1, m2=m2, k1=k1, k2=k2, vstar1=vstar1, vstar2=vstar2)
     grid = make_grid(values)
     cfg = _make_config(
         t_end=t_end,

@@ -22,6 +22,7 @@ __all__ = [
     "make_numerics",
     "make_protocol",
     "numerics_config",
+    "positive_number",
     "resolve_dtype",
 ]
 
@@ -55,7 +56,8 @@ def resolve_dtype(dtype) -> np.dtype:
     return dt
 
 
-def _positive(name: str, value) -> float:
+def positive_number(name: str, value) -> float:
+    """`value` as a positive finite float, else a ValueError naming `name`."""
     try:
         value = float(value)
     except (TypeError, ValueError) as e:
@@ -128,8 +130,8 @@ def make_numerics(
             "`solver` must be an explicit adaptive Runge-Kutta solver of diffrax "
             f"(e.g. diffrax.Tsit5(), diffrax.Dopri5(), diffrax.Dopri8()), got {solver!r}."
         )
-    rtol = _positive("rtol", DEFAULT_RTOL[dtype.name] if rtol is None else rtol)
-    atol = _positive("atol", DEFAULT_ATOL[dtype.name] if atol is None else atol)
+    rtol = positive_number("rtol", DEFAULT_RTOL[dtype.name] if rtol is None else rtol)
+    atol = positive_number("atol", DEFAULT_ATOL[dtype.name] if atol is None else atol)
     if not (isinstance(max_steps, int | np.integer) and not isinstance(max_steps, bool)):
         raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
     if max_steps <= 0:
@@ -142,7 +144,7 @@ def make_numerics(
         raise ValueError(
             f"`regularisation` must be a stickslip_jax.Regularisation, got {regularisation!r}."
         )
-    escape_radius = _positive("escape_radius", escape_radius)
+    escape_radius = positive_number("escape_radius", escape_radius)
     return Numerics(
         solver=solver,
         rtol=jnp.asarray(rtol, dtype=dtype),
