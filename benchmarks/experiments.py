@@ -7,9 +7,15 @@ the baseline (chaotic flags, amplitudes at regular points). XLA options are meas
 running the script twice, with and without ``XLA_FLAGS`` (recorded in the output).
 Variants:
 
-- ``baseline``: ``classify_grid`` as it is.
+- ``baseline``: ``classify_grid`` as it is (since the straight-line step landed in the
+  library: straight-line stages with one ``tensordot`` per linear combination).
+- ``diffrax_loop``: ``solver=DiffraxLoopTsit5()``, a ``diffrax.Tsit5`` subclass whose
+  ``step`` just calls diffrax's; overriding ``step`` makes the library use it as it is,
+  i.e. diffrax's generic stage ``while_loop`` (the library's step before the change).
 - ``unrolled``: ``solver=UnrolledTsit5()``, a drop-in ``diffrax.Tsit5`` subclass whose
-  ``step`` evaluates the 7 stages in straight-line code (Python-unrolled) instead of
+  ``step`` evaluates the 7 stages in straight-line code (Python-unrolled) with chains of
+  scalar multiply-adds (the variant measured before the library's straight-line step;
+  its results depend on the lane count of the batch, see RESULTS.md) instead of
   diffrax's stage ``while_loop`` with its stage buffers; same tableau, error estimate,
   FSAL (first stage re-evaluated when ``first_step`` or ``made_jump``; it returns
   ``first_step`` as an array, so the library's FSAL reset after a projection applies).
@@ -100,6 +106,17 @@ def make_unrolled_tsit5():
     return UnrolledTsit5()
 
 
+def make_diffrax_loop_tsit5():
+    """``DiffraxLoopTsit5``: diffrax's Tsit5 through its own generic stage loop."""
+    import diffrax
+
+    class DiffraxLoopTsit5(diffrax.Tsit5):
+        def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+            return super().step(terms, t0, t1, y0, args, solver_state, made_jump)
+
+    return DiffraxLoopTsit5()
+
+
 FULL_SECTION = False  # --full-section: all 2040 points instead of the 510-point subset
 CHUNK_SIZE = None  # --chunk-size: points per chunk (default: the whole subset, one chunk)
 
@@ -124,6 +141,8 @@ def run_variant(name: str, quick: bool, reps: int) -> dict:
         kw.update(t_end=30.0, t_transient=15.0)
     if name == "unrolled":
         kw["solver"] = make_unrolled_tsit5()
+    elif name == "diffrax_loop":
+        kw["solver"] = make_diffrax_loop_tsit5()
     elif name == "float32":
         kw["dtype"] = "float32"
     elif name != "baseline":
@@ -225,7 +244,7 @@ def main(argv=None):
     )
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--reps", type=int, default=2)
-    ap.add_argument("--only", default="baseline,unrolled,float32,2devices")
+    ap.add_argument("--only", default="baseline,diffrax_loop,unrolled,float32,2devices")
     ap.add_argument("--full-section", action="store_true", help="all 2040 section points")
     ap.add_argument("--chunk-size", type=int, default=None, help="default: one chunk")
     ap.add_argument("--json", default=None)
@@ -252,7 +271,7 @@ def main(argv=None):
     only = args.only.split(",")
     out, rows = {"info": info}, []
     base = None
-    for name in [v for v in ("baseline", "unrolled", "float32") if v in only]:
+    for name in [v for v in ("baseline", "diffrax_loop", "unrolled", "float32") if v in only]:
         r = run_variant(name, args.quick, args.reps)
         if name == "baseline":
             base = r["ds"]

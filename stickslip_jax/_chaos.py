@@ -41,7 +41,15 @@ import jax.tree_util as jtu
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, PyTree
 
-from ._solve import AbstractMonitor, Args, NullMonitor, SolveOutput, invalidate_fsal, solve_copies
+from ._solve import (
+    AbstractMonitor,
+    Args,
+    NullMonitor,
+    SolveOutput,
+    invalidate_fsal,
+    rk_step,
+    solve_copies,
+)
 
 __all__ = [
     "INDICATOR_NAMES",
@@ -206,8 +214,8 @@ class _BenettinSolver(diffrax.AbstractAdaptiveSolver):
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         inner_state, acc = solver_state
-        y1, y_error, dense_info, inner_state, result = self.solver.step(
-            terms, t0, t1, y0, args, inner_state, made_jump
+        y1, y_error, dense_info, inner_state, result = rk_step(
+            self.solver, terms, t0, t1, y0, args, inner_state, made_jump
         )
         acc, y1_new = benettin_renormalise(
             acc, t1, y1, self.renormalisation, self.separation, self.transient

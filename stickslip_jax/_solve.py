@@ -22,9 +22,11 @@ from typing import Any, ClassVar
 
 import diffrax
 import equinox as eqx
+import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
 import jax.tree_util as jtu
+import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Bool, Float, PyTree
 
@@ -39,7 +41,9 @@ __all__ = [
     "hermite_extrema",
     "invalidate_fsal",
     "project_initial",
+    "rk_step",
     "solve_copies",
+    "straight_line_capable",
 ]
 
 
@@ -375,13 +379,113 @@ def invalidate_fsal(inner_state, changed: Bool[ArrayLike, ""]):
     return inner_state
 
 
+def straight_line_capable(solver, terms, t0, t1, y0, args) -> bool:
+    """Whether :func:`rk_step` may replace ``solver.step`` by straight-line stages.
+
+    True for a diffrax explicit Runge-Kutta solver with one Butcher tableau that does
+    not override ``step`` (Tsit5, Dopri5, Dopri8, Bosh3, Heun, ...), on a term whose
+    vector field is not flagged expensive. Decided at trace time.
+    """
+    return (
+        isinstance(solver, diffrax.AbstractERK)
+        and isinstance(getattr(solver, "tableau", None), diffrax.ButcherTableau)
+        and type(solver).step is diffrax.AbstractRungeKutta.step
+        and not terms.is_vf_expensive(t0, t1, y0, args)
+    )
+
+
+def _combination(coeffs, ks: list, dtype) -> PyTree[Array]:
+    """``sum_j coeffs[j] * ks[j]``, leaf by leaf, as one ``tensordot`` per leaf.
+
+    A dot (as diffrax's own ``vector_tree_dot``) rather than a chain of scalar
+    multiply-adds: XLA's CPU backend contracts such chains into fused multiply-adds
+    differently in vectorised and scalar code, so the last bits of a point's result
+    would depend on how many points share its batch (measured: an even or odd number
+    of lanes on an AVX-512 CPU). The dot keeps a point's result independent of its
+    batch, bit for bit, which ``tests/test_batch.py`` checks.
+    """
+    c = jnp.asarray(np.asarray(coeffs), dtype)
+    return jtu.tree_map(
+        lambda *leaves: jnp.tensordot(
+            c, jnp.stack(leaves), axes=1, precision=jax.lax.Precision.HIGHEST
+        ),
+        *ks,
+    )
+
+
+def _straight_line_step(solver, terms, t0, t1, y0, args, solver_state, made_jump):
+    """One step of ``solver`` (explicit RK, one tableau) with its stages written out.
+
+    The same method as ``diffrax.AbstractRungeKutta.step`` (tableau, stage times,
+    ``k_i = f_i dt``, error estimate ``sum b_err_i k_i``, dense output ``(y0, y1, k)``,
+    first-same-as-last cache), but the stages are Python-unrolled straight-line code
+    instead of diffrax's stage ``while_loop`` over a stage buffer, whose buffer copies
+    dominate the cost of a small vmapped system on the CPU (benchmarks/RESULTS.md).
+    With FSAL the first stage is re-evaluated only in the lanes whose cache is invalid
+    (first step, jump, or a projection changed the state), so a lane never depends on
+    its neighbours. Agrees with diffrax's step to rounding (tests/test_solve.py).
+    """
+    tab = solver.tableau
+    fsal = bool(tab.fsal)
+    dtype = jnp.result_type(*jtu.tree_leaves(y0))
+    dt = t1 - t0
+    control = terms.contr(t0, t1)
+
+    def f(t, y):
+        return terms.vf(t, y, args)
+
+    def k_of(fv):
+        return terms.prod(fv, control)
+
+    def plus(y, inc):
+        return jtu.tree_map(lambda a, b: a + b, y, inc)
+
+    if fsal:
+        first_step, f_cached = solver_state
+        need = jnp.asarray(first_step) | jnp.asarray(made_jump)
+
+        def fresh():
+            f_new = f(t0, y0)
+            return jtu.tree_map(lambda a, b: jnp.where(need, a, b), f_new, f_cached)
+
+        f0 = jax.lax.cond(eqxi.unvmap_any(need), fresh, lambda: f_cached)
+    else:
+        f0 = f(t0, y0)
+    ks = [k_of(f0)]
+    yi, fi = y0, f0
+    for a_row, ci in zip(tab.a_lower, tab.c, strict=True):
+        yi = plus(y0, _combination(a_row, ks, dtype))
+        ci = float(ci)
+        ti = t1 if ci == 1 else t0 + ci * dt
+        fi = f(ti, yi)
+        ks.append(k_of(fi))
+    y1 = yi if tab.ssal else plus(y0, _combination(tab.b_sol, ks, dtype))
+    y_error = _combination(tab.b_error, ks, dtype)
+    k = jtu.tree_map(lambda *leaves: jnp.stack(leaves), *ks)
+    dense_info = dict(y0=y0, y1=y1, k=k)
+    new_state = (jnp.asarray(False), fi) if fsal else None
+    return y1, y_error, dense_info, new_state, diffrax.RESULTS.successful
+
+
+def rk_step(solver, terms, t0, t1, y0, args, solver_state, made_jump):
+    """``solver.step``, with straight-line stages where :func:`straight_line_capable`.
+
+    Returns what ``solver.step`` returns: ``(y1, y_error, dense_info, solver_state,
+    result)``.
+    """
+    if straight_line_capable(solver, terms, t0, t1, y0, args):
+        return _straight_line_step(solver, terms, t0, t1, y0, args, solver_state, made_jump)
+    return solver.step(terms, t0, t1, y0, args, solver_state, made_jump)
+
+
 class ProjectedSolver(diffrax.AbstractAdaptiveSolver):
     """An explicit adaptive diffrax solver followed by the sticking projection.
 
-    Each step makes one step of ``solver``, projects its end onto the sticking state
-    (see :func:`project`), invalidates the solver's FSAL cache where the projection
-    changed the state, and folds the step into ``monitor``. Error estimates, order and
-    interpolation are those of ``solver``.
+    Each step makes one step of ``solver`` (through :func:`rk_step`: straight-line
+    stages for diffrax's explicit Runge-Kutta solvers), projects its end onto the
+    sticking state (see :func:`project`), invalidates the solver's FSAL cache where the
+    projection changed the state, and folds the step into ``monitor``. Error
+    estimates, order and interpolation are those of ``solver``.
     """
 
     solver: diffrax.AbstractAdaptiveSolver
@@ -404,8 +508,8 @@ class ProjectedSolver(diffrax.AbstractAdaptiveSolver):
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         inner_state, acc = solver_state
-        y1_raw, y_error, dense_info, inner_state, result = self.solver.step(
-            terms, t0, t1, y0, args, inner_state, made_jump
+        y1_raw, y_error, dense_info, inner_state, result = rk_step(
+            self.solver, terms, t0, t1, y0, args, inner_state, made_jump
         )
         y1 = project(args, y0, y1_raw)
         changed = jnp.any(y1["q"] != y1_raw["q"]) | jnp.any(y1["stuck"] != y1_raw["stuck"])

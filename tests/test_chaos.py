@@ -348,12 +348,17 @@ def test_phase_shift_point_late_window(point, t_transient):
         t_transient=t_transient,
         t_end=t_end,
         indicators=("twin", "orbit"),
+        rtol=1e-10,
+        atol=1e-10,
     )
     assert int(ds.status) == 0
-    # The phase shift is acquired during the chaotic transient, so it is sensitive to
-    # the numerics (tolerances, regularisation): D_i and tau agree with the exact ones
-    # only roughly (e.g. tau = 0.50 s against 0.46 s exact at (1.3, 29.43, 20)).
-    np.testing.assert_allclose(ds.divergence.values, ref["D"], rtol=0.2)
+    # The phase shift is acquired during the long chaotic transient. In the exact
+    # solution it is well conditioned (a 1e-7 relative change of the twin's offset moves
+    # it by < 1e-6 s at all three points), but at the default tolerances (1e-8) the
+    # regularised solve is not converged there: at (1.3, 29.43, 20) D_1 = 0.83 or 1.22
+    # depending on last-bit rounding of the Runge-Kutta stages, against 0.782 exact. At
+    # 1e-9 and 1e-10 it converges (0.7827 and 0.7824-0.7827), hence the tolerances here.
+    np.testing.assert_allclose(ds.divergence.values, ref["D"], rtol=0.02)
     assert ds.chaotic.values.all()
     assert not ds.orbit_chaotic.values.any()
     assert (ds.orbit_divergence.values < 0.01).all()

@@ -1,0 +1,105 @@
+"""The straight-line Runge-Kutta step against diffrax's own step (same method)."""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from stickslip_jax._solve import _straight_line_step, rk_step, straight_line_capable
+
+SOLVERS = [
+    diffrax.Tsit5(),
+    diffrax.Dopri5(),
+    diffrax.Dopri8(),
+    diffrax.Bosh3(),
+    diffrax.Heun(),
+    diffrax.Ralston(),
+]
+
+
+def _vf(t, y, args):
+    """A smooth non-autonomous system on a dict state (like the library's)."""
+    q, s = y["q"], y["s"]
+    dq = jnp.stack([q[1], -jnp.sin(q[0]) - 0.3 * q[1] + jnp.cos(t) * s[0]])
+    return {"q": dq, "s": jnp.asarray([args]) * s}
+
+
+TERMS = diffrax.ODETerm(_vf)
+Y0 = {"q": jnp.asarray([0.7, -0.2]), "s": jnp.asarray([0.4])}
+ARGS = jnp.asarray(-0.5)
+
+
+def _leaves(tree):
+    return [np.asarray(x) for x in jax.tree_util.tree_leaves(tree)]
+
+
+def _assert_close(a, b, rtol=1e-13):
+    for x, y in zip(_leaves(a), _leaves(b), strict=True):
+        np.testing.assert_allclose(x, y, rtol=rtol, atol=1e-15)
+
+
+@pytest.mark.parametrize("solver", SOLVERS, ids=lambda s: type(s).__name__)
+def test_straight_line_step_equals_diffrax_step(solver):
+    """Fifty steps of each, chained: states, errors, dense output and FSAL caches."""
+    assert straight_line_capable(solver, TERMS, 0.0, 0.1, Y0, ARGS)
+    t0, y_ref, y_new = jnp.asarray(0.0), Y0, Y0
+    s_ref = solver.init(TERMS, t0, t0 + 0.1, Y0, ARGS)
+    s_new = s_ref
+    ref_step = eqx.filter_jit(solver.step)
+    new_step = eqx.filter_jit(_straight_line_step)
+    for i in range(50):
+        t1 = t0 + 0.05 + 0.01 * (i % 3)
+        jump = jnp.asarray(i == 20)
+        ref = ref_step(TERMS, t0, t1, y_ref, ARGS, s_ref, jump)
+        new = new_step(solver, TERMS, t0, t1, y_new, ARGS, s_new, jump)
+        _assert_close(new[0], ref[0])  # y1
+        _assert_close(new[1], ref[1], rtol=1e-9)  # error estimate (differences of k)
+        _assert_close(new[2]["k"], ref[2]["k"])
+        if ref[3] is not None:
+            assert not bool(ref[3][0]) and not bool(new[3][0])
+            _assert_close(new[3][1], ref[3][1])
+        else:
+            assert new[3] is None
+        y_ref, s_ref, y_new, s_new, t0 = ref[0], ref[3], new[0], new[3], t1
+
+
+def test_first_stage_reevaluated_only_in_lanes_that_need_it():
+    """A lane's step never depends on whether another lane's FSAL cache is invalid."""
+    solver = diffrax.Tsit5()
+    t0, t1 = jnp.asarray(0.0), jnp.asarray(0.1)
+    f_true = _vf(t0, Y0, ARGS)
+    # A deliberately stale cache, distinguishable from f(t0, y0).
+    f_stale = jax.tree_util.tree_map(lambda x: x + 0.25, f_true)
+    first = jnp.asarray([False, True])
+    cache = jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), f_stale, f_stale)
+    ys = jax.tree_util.tree_map(lambda a: jnp.stack([a, a]), Y0)
+
+    def one(y, first_step, f):
+        return _straight_line_step(solver, TERMS, t0, t1, y, ARGS, (first_step, f), False)[0]
+
+    batched = jax.jit(jax.vmap(one))
+    mixed = batched(ys, first, cache)
+    # The same compiled step with both lanes alike: no lane / every lane re-evaluates.
+    stale = batched(ys, jnp.asarray([False, False]), cache)
+    fresh = batched(ys, jnp.asarray([True, True]), cache)
+    for leaf_m, leaf_s, leaf_f in zip(_leaves(mixed), _leaves(stale), _leaves(fresh), strict=True):
+        np.testing.assert_array_equal(leaf_m[0], leaf_s[0])  # kept its cache
+        np.testing.assert_array_equal(leaf_m[1], leaf_f[1])  # re-evaluated
+        assert not np.array_equal(leaf_s[0], leaf_f[0])
+
+
+def test_rk_step_falls_back_to_the_solver_step():
+    class Custom(diffrax.Tsit5):
+        def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+            out = super().step(terms, t0, t1, y0, args, solver_state, made_jump)
+            return (jax.tree_util.tree_map(lambda x: x + 1.0, out[0]),) + out[1:]
+
+    solver = Custom()
+    assert not straight_line_capable(solver, TERMS, 0.0, 0.1, Y0, ARGS)
+    assert not straight_line_capable(diffrax.Kvaerno5(), TERMS, 0.0, 0.1, Y0, ARGS)
+    state = solver.init(TERMS, 0.0, 0.1, Y0, ARGS)
+    out = rk_step(solver, TERMS, 0.0, 0.1, Y0, ARGS, state, False)
+    ref = diffrax.Tsit5().step(TERMS, 0.0, 0.1, Y0, ARGS, state, False)
+    _assert_close(out[0], jax.tree_util.tree_map(lambda x: x + 1.0, ref[0]))
