@@ -94,7 +94,7 @@ def test_rk_step_falls_back_to_the_solver_step():
     class Custom(diffrax.Tsit5):
         def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
             out = super().step(terms, t0, t1, y0, args, solver_state, made_jump)
-            return (jax.tree_util.tree_map(lambda x: x + 1.0, out[0]),) + out[1:]
+            return (jax.tree_util.tree_map(lambda x: x + 1.0, out[0]), *out[1:])
 
     solver = Custom()
     assert not straight_line_capable(solver, TERMS, 0.0, 0.1, Y0, ARGS)
