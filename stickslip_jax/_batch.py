@@ -57,10 +57,12 @@ BYTES_PER_POINT: int = 16 * 1024
 
 #: Default cap on the points of one chunk, per local device, on CPU backends. A vmapped
 #: adaptive solve steps every lane until the slowest one finishes, so smaller chunks
-#: waste fewer lane-steps: on the paper's section (2040 points, 2 cores) chunks of 256
-#: take 24 s of CPU time against 51 s for one chunk of 2040 (benchmarks/RESULTS.md).
-#: Accelerators want large batches, so there only the memory budget limits a chunk.
-CPU_CHUNK_POINTS: int = 256
+#: waste fewer lane-steps, down to where the fixed cost of a loop iteration dominates:
+#: on the paper's section (2040 points, 2 cores as 2 XLA CPU devices) chunks of 128 per
+#: device take 5.5 s against 6.4 s for 256 and 7.8 s for 512 per device
+#: (benchmarks/RESULTS.md). Accelerators want large batches, so there only the memory
+#: budget limits a chunk.
+CPU_CHUNK_POINTS: int = 128
 
 #: Environment variable of the test hook (see the module docstring).
 TEST_SLEEP_ENV = "STICKSLIP_JAX_TEST_CHUNK_SLEEP"

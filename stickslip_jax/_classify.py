@@ -170,7 +170,7 @@ def classify_grid(
     runs under ``jax.enable_x64`` accordingly).
 
     **Execution:** ``chunk_size`` points per vmapped batch (default: as many as fit
-    ``memory_budget`` bytes, at most 256 per local device on a CPU backend, where a
+    ``memory_budget`` bytes, at most 128 per local device on a CPU backend, where a
     vmapped adaptive solve wastes fewer lane-steps in smaller batches), ``progress``
     prints points done, rate and ETA to stderr (rewritten in place on a terminal; in a
     log, a line at most every 30 s) and at the end the number of points per status.

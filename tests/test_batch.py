@@ -15,23 +15,21 @@ INTS = ("chaotic", "stick_count", "stick_class", "brief_stick", "hyperchaotic", 
 
 
 def test_batched_equals_one_by_one():
+    # Bit for bit: a point's result does not depend on its batch (4 lanes against 1;
+    # an even and an odd lane count compile to different vector code on the CPU).
     grid = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4)
     for v0 in V0:
         for t01 in T01:
             one = ss.classify_grid(v0=v0, T01=t01, T02=19.62, chunk_size=4)
             point = grid.sel(v0=v0, T01=t01)
-            for name in FLOATS:
-                np.testing.assert_allclose(one[name].values, point[name].values, rtol=1e-10)
-            for name in INTS:
+            for name in FLOATS + INTS + ("n_steps",):
                 np.testing.assert_array_equal(one[name].values, point[name].values)
 
 
 def test_chunking_does_not_change_results():
     a = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4)
     b = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=3)  # padded last chunk
-    for name in FLOATS:
-        np.testing.assert_allclose(a[name].values, b[name].values, rtol=1e-10)
-    for name in INTS:
+    for name in FLOATS + INTS + ("n_steps",):
         np.testing.assert_array_equal(a[name].values, b[name].values)
 
 
