@@ -8,7 +8,8 @@ running the script twice, with and without ``XLA_FLAGS`` (recorded in the output
 Variants:
 
 - ``baseline``: ``classify_grid`` as it is (since the straight-line step landed in the
-  library: straight-line stages with one ``tensordot`` per linear combination).
+  library: straight-line stages with one ``tensordot`` per linear combination, on the
+  positions and velocities with the stick flags frozen over the step).
 - ``diffrax_loop``: ``solver=DiffraxLoopTsit5()``, a ``diffrax.Tsit5`` subclass whose
   ``step`` just calls diffrax's; overriding ``step`` makes the library use it as it is,
   i.e. diffrax's generic stage ``while_loop`` (the library's step before the change).

@@ -478,6 +478,48 @@ def rk_step(solver, terms, t0, t1, y0, args, solver_state, made_jump):
     return solver.step(terms, t0, t1, y0, args, solver_state, made_jump)
 
 
+class _FrozenFlagsTerm(diffrax.AbstractTerm):
+    """The ODE for ``q`` alone, with the stick flags held at their step-start values.
+
+    The flags have zero time derivative (they change only in the projection), so
+    integrating ``q`` with the flags frozen over a step is the same method as
+    integrating the whole state, without the stage arithmetic on the flags.
+    """
+
+    term: diffrax.AbstractTerm
+    stuck: Array
+
+    def vf(self, t, y, args):
+        return self.term.vf(t, {"q": y, "stuck": self.stuck}, args)["q"]
+
+    def contr(self, t0, t1, **kwargs):
+        return self.term.contr(t0, t1, **kwargs)
+
+    def prod(self, vf, control):
+        return vf * control
+
+    def is_vf_expensive(self, t0, t1, y, args):
+        return False
+
+
+def _positions_velocities_step(solver, terms, t0, t1, y0, args, inner_state, made_jump):
+    """A straight-line step of ``solver`` on ``y0["q"]``, the flags carried unchanged.
+
+    Returns the full-state outputs of ``solver.step`` (zero error, stage derivatives and
+    FSAL cache for the flags).
+    """
+    stuck = y0["stuck"]
+    q_state = None if inner_state is None else (inner_state[0], inner_state[1]["q"])
+    q1, q_err, dense, q_state, result = _straight_line_step(
+        solver, _FrozenFlagsTerm(terms, stuck), t0, t1, y0["q"], args, q_state, made_jump
+    )
+    zeros = jnp.zeros_like(stuck)
+    y1 = {"q": q1, "stuck": stuck}
+    k = {"q": dense["k"], "stuck": jnp.zeros((dense["k"].shape[0], *stuck.shape), stuck.dtype)}
+    new_state = None if q_state is None else (q_state[0], {"q": q_state[1], "stuck": zeros})
+    return y1, {"q": q_err, "stuck": zeros}, dict(y0=y0, y1=y1, k=k), new_state, result
+
+
 class ProjectedSolver(diffrax.AbstractAdaptiveSolver):
     """An explicit adaptive diffrax solver followed by the sticking projection.
 
@@ -508,9 +550,13 @@ class ProjectedSolver(diffrax.AbstractAdaptiveSolver):
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         inner_state, acc = solver_state
-        y1_raw, y_error, dense_info, inner_state, result = rk_step(
-            self.solver, terms, t0, t1, y0, args, inner_state, made_jump
-        )
+        if straight_line_capable(self.solver, terms, t0, t1, y0, args):
+            step = _positions_velocities_step(
+                self.solver, terms, t0, t1, y0, args, inner_state, made_jump
+            )
+        else:
+            step = self.solver.step(terms, t0, t1, y0, args, inner_state, made_jump)
+        y1_raw, y_error, dense_info, inner_state, result = step
         y1 = project(args, y0, y1_raw)
         changed = jnp.any(y1["q"] != y1_raw["q"]) | jnp.any(y1["stuck"] != y1_raw["stuck"])
         inner_state = _reset_fsal(inner_state, changed)

@@ -103,3 +103,37 @@ def test_rk_step_falls_back_to_the_solver_step():
     out = rk_step(solver, TERMS, 0.0, 0.1, Y0, ARGS, state, False)
     ref = diffrax.Tsit5().step(TERMS, 0.0, 0.1, Y0, ARGS, state, False)
     _assert_close(out[0], jax.tree_util.tree_map(lambda x: x + 1.0, ref[0]))
+
+
+def test_projected_step_equals_full_state_step():
+    """ProjectedSolver's step on q with frozen stick flags = diffrax's on the whole state."""
+    from stickslip_jax._model import Params
+    from stickslip_jax._solve import Args, NullMonitor, ProjectedSolver, _vf
+
+    class GenericTsit5(diffrax.Tsit5):  # overriding step: diffrax's own stage loop
+        def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+            return super().step(terms, t0, t1, y0, args, solver_state, made_jump)
+
+    params = Params(v0=jnp.asarray(1.0), T01=jnp.asarray(30.0), T02=jnp.asarray(19.62))
+    args = Args(params, jnp.asarray(1e-5), jnp.asarray(60.0), jnp.asarray(120.0))
+    terms = diffrax.ODETerm(_vf)
+    # Two copies, mass 1 of copy 0 stuck (at belt speed), the rest slipping.
+    q = jnp.asarray([[0.3, 1.0, -0.2, 0.4], [0.1, -0.5, 0.7, 2.0]])
+    y = {"q": q, "stuck": jnp.asarray([[1.0, 0.0], [0.0, 0.0]])}
+    fast = ProjectedSolver(diffrax.Tsit5(), NullMonitor())
+    slow = ProjectedSolver(GenericTsit5(), NullMonitor())
+    t0 = jnp.asarray(0.0)
+    state = fast.init(terms, t0, t0 + 0.01, y, args)
+    fast_step, slow_step = eqx.filter_jit(fast.step), eqx.filter_jit(slow.step)
+    y_f, y_s, s_f, s_s = y, y, state, state
+    for _ in range(20):
+        t1 = t0 + 0.01
+        out_f = fast_step(terms, t0, t1, y_f, args, s_f, jnp.asarray(False))
+        out_s = slow_step(terms, t0, t1, y_s, args, s_s, jnp.asarray(False))
+        _assert_close(out_f[0], out_s[0], rtol=1e-12)
+        _assert_close(out_f[1], out_s[1], rtol=1e-7)
+        _assert_close(out_f[2]["k"], out_s[2]["k"], rtol=1e-12)
+        _assert_close(out_f[3][0][1], out_s[3][0][1], rtol=1e-12)  # FSAL cache
+        y_f, s_f, y_s, s_s, t0 = out_f[0], out_f[3], out_s[0], out_s[3], t1
+    assert float(y_f["stuck"][0, 0]) == 1.0  # still stuck, moving with the belt
+    np.testing.assert_allclose(float(y_f["q"][0, 1]), 1.0, rtol=0, atol=1e-12)
