@@ -398,11 +398,12 @@ def _combination(coeffs, ks: list, dtype) -> PyTree[Array]:
     """``sum_j coeffs[j] * ks[j]``, leaf by leaf, as one ``tensordot`` per leaf.
 
     A dot (as diffrax's own ``vector_tree_dot``) rather than a chain of scalar
-    multiply-adds: XLA's CPU backend contracts such chains into fused multiply-adds
-    differently in vectorised and scalar code, so the last bits of a point's result
-    would depend on how many points share its batch (measured: an even or odd number
-    of lanes on an AVX-512 CPU). The dot keeps a point's result independent of its
-    batch, bit for bit, which ``tests/test_batch.py`` checks.
+    multiply-adds: XLA's CPU backend compiles such chains to code whose last bits differ
+    between batch sizes (measured on an AVX-512 CPU: an even and an odd number of lanes
+    disagree; with ``--xla_cpu_max_isa=AVX2`` they agree), so a point's result would
+    depend on how many points share its batch. With the dot a point's result is
+    independent of its batch, bit for bit, up to 256 points per device on the CPU
+    (``tests/test_batch.py``; see :func:`_q_norm` for larger batches).
     """
     c = jnp.asarray(np.asarray(coeffs), dtype)
     return jtu.tree_map(
@@ -496,7 +497,7 @@ class _FrozenFlagsTerm(diffrax.AbstractTerm):
         return self.term.contr(t0, t1, **kwargs)
 
     def prod(self, vf, control):
-        return vf * control
+        return self.term.prod(vf, control)
 
     def is_vf_expensive(self, t0, t1, y, args):
         return False
@@ -523,11 +524,13 @@ def _positions_velocities_step(solver, terms, t0, t1, y0, args, inner_state, mad
 class ProjectedSolver(diffrax.AbstractAdaptiveSolver):
     """An explicit adaptive diffrax solver followed by the sticking projection.
 
-    Each step makes one step of ``solver`` (through :func:`rk_step`: straight-line
-    stages for diffrax's explicit Runge-Kutta solvers), projects its end onto the
-    sticking state (see :func:`project`), invalidates the solver's FSAL cache where the
-    projection changed the state, and folds the step into ``monitor``. Error
-    estimates, order and interpolation are those of ``solver``.
+    Each step makes one step of ``solver``, projects its end onto the sticking state
+    (see :func:`project`), invalidates the solver's FSAL cache where the projection
+    changed the state, and folds the step into ``monitor``. Error estimates, order and
+    interpolation are those of ``solver``. For diffrax's explicit Runge-Kutta solvers
+    (:func:`straight_line_capable`) the step is taken in straight-line code on the
+    positions and velocities alone, the stick flags held over the step (their
+    derivative is zero); any other solver's own ``step`` is used on the whole state.
     """
 
     solver: diffrax.AbstractAdaptiveSolver
@@ -574,7 +577,17 @@ class ProjectedSolver(diffrax.AbstractAdaptiveSolver):
 
 
 def _q_norm(tree: dict) -> Array:
-    """RMS norm over the continuous state only (the flags carry no error)."""
+    """RMS norm over the continuous state only (the flags carry no error).
+
+    A batch-size limit of bit-for-bit reproducibility lives here: from about 512 points
+    per device (4096 values of the twin solve) XLA's CPU backend hands this batched
+    reduction to YNNPACK, whose summation order differs from its own, so the twin
+    solve's step decisions (``n_steps``, ``divergence``) change in the last bits; the
+    nominal solve is unaffected. Writing the sum out instead made odd batch sizes
+    disagree (measured), so the default CPU chunks (128 per device) stay below the limit;
+    ``XLA_FLAGS=--xla_cpu_experimental_ynn_fusion_type=-LIBRARY_FUSION_TYPE_REDUCE``
+    removes it.
+    """
     return optx.rms_norm(tree["q"])
 
 
