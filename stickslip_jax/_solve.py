@@ -579,11 +579,11 @@ class ProjectedSolver(diffrax.AbstractAdaptiveSolver):
 def _q_norm(tree: dict) -> Array:
     """RMS norm over the continuous state only (the flags carry no error).
 
-    A batch-size limit of bit-for-bit reproducibility lives here: from about 512 points
-    per device (4096 values of the twin solve) XLA's CPU backend hands this batched
-    reduction to YNNPACK, whose summation order differs from its own, so the twin
-    solve's step decisions (``n_steps``, ``divergence``) change in the last bits; the
-    nominal solve is unaffected. Writing the sum out instead made odd batch sizes
+    A batch-size limit of bit-for-bit reproducibility lives here: from 4096 values
+    (512 points per device in the twin solve, 1024 in the nominal one) XLA's CPU
+    backend hands this batched reduction to YNNPACK, whose summation order differs from
+    its own, so step decisions, and through them results, change in the last bits
+    (measured in benchmarks/RESULTS.md, section 0). Writing the sum out instead made odd batch sizes
     disagree (measured), so the default CPU chunks (128 per device) stay below the limit;
     ``XLA_FLAGS=--xla_cpu_experimental_ynn_fusion_type=-LIBRARY_FUSION_TYPE_REDUCE``
     removes it.
