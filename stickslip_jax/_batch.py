@@ -59,9 +59,10 @@ BYTES_PER_POINT: int = 16 * 1024
 #: adaptive solve steps every lane until the slowest one finishes, so smaller chunks
 #: waste fewer lane-steps, down to where the fixed cost of a loop iteration dominates:
 #: on the paper's section (2040 points, 2 cores as 2 XLA CPU devices) chunks of 128 per
-#: device take 5.5 s against 6.4 s for 256 and 7.8 s for 512 per device
-#: (benchmarks/RESULTS.md). Accelerators want large batches, so there only the memory
-#: budget limits a chunk.
+#: device take 4.4 s against 5.2 s for 256 per device, and 64 per device is no faster
+#: (benchmarks/RESULTS.md, section 0). Up to 256 points per device a point's result is
+#: bit for bit independent of its chunk (see ``_solve._q_norm`` for larger ones).
+#: Accelerators want large batches, so there only the memory budget limits a chunk.
 CPU_CHUNK_POINTS: int = 128
 
 #: Environment variable of the test hook (see the module docstring).
