@@ -405,12 +405,14 @@ def _combination(coeffs, ks: list, dtype) -> PyTree[Array]:
     independent of its batch, bit for bit, up to 256 points per device on the CPU
     (``tests/test_batch.py``; see :func:`_q_norm` for larger batches).
     """
+    return _stage_dot(coeffs, jtu.tree_map(lambda *leaves: jnp.stack(leaves), *ks), dtype)
+
+
+def _stage_dot(coeffs, stacked: PyTree[Array], dtype) -> PyTree[Array]:
+    """``sum_j coeffs[j] * stacked[j]`` leaf by leaf, for stages stacked on axis 0."""
     c = jnp.asarray(np.asarray(coeffs), dtype)
     return jtu.tree_map(
-        lambda *leaves: jnp.tensordot(
-            c, jnp.stack(leaves), axes=1, precision=jax.lax.Precision.HIGHEST
-        ),
-        *ks,
+        lambda k: jnp.tensordot(c, k, axes=1, precision=jax.lax.Precision.HIGHEST), stacked
     )
 
 
@@ -460,9 +462,9 @@ def _straight_line_step(solver, terms, t0, t1, y0, args, solver_state, made_jump
         ti = t1 if ci == 1 else t0 + ci * dt
         fi = f(ti, yi)
         ks.append(k_of(fi))
-    y1 = yi if tab.ssal else plus(y0, _combination(tab.b_sol, ks, dtype))
-    y_error = _combination(tab.b_error, ks, dtype)
-    k = jtu.tree_map(lambda *leaves: jnp.stack(leaves), *ks)
+    k = jtu.tree_map(lambda *leaves: jnp.stack(leaves), *ks)  # all stages, stacked once
+    y1 = yi if tab.ssal else plus(y0, _stage_dot(tab.b_sol, k, dtype))
+    y_error = _stage_dot(tab.b_error, k, dtype)
     dense_info = dict(y0=y0, y1=y1, k=k)
     new_state = (jnp.asarray(False), fi) if fsal else None
     return y1, y_error, dense_info, new_state, diffrax.RESULTS.successful
