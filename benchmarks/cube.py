@@ -42,7 +42,7 @@ FULL_POINTS = 40 * 51 * 51
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--stride", type=int, nargs=3, default=(1, 1, 1), metavar=("SV", "S1", "S2"))
-    p.add_argument("--chunk-size", type=int, default=256, help="points per chunk (default 256)")
+    p.add_argument("--chunk-size", type=int, default=128, help="points per chunk (default 128)")
     p.add_argument("--devices", type=int, default=None, help="force N host (CPU) devices")
     p.add_argument("--store", type=Path, default=None, help="store directory")
     p.add_argument("--fresh", action="store_true", help="delete the store first")
@@ -81,12 +81,13 @@ def main(argv=None) -> dict:
     )
     C.print_info(info)
 
-    # Warm-up: one chunk of the same shape at t_end = 1 compiles the solver (t_end and
-    # the parameter values are traced, so the sweep below reuses it).
+    # Warm-up: one chunk of the same shape per device at t_end = 1 compiles the solver
+    # on every device (t_end and the parameter values are traced, so the sweep below
+    # reuses it).
     chunk = min(args.chunk_size, n)
     w0 = time.perf_counter()
     ss.classify_grid(
-        v0=np.linspace(0.5, 3.5, chunk),
+        v0=np.linspace(0.5, 3.5, chunk * len(jax.local_devices())),
         T01=30.0,
         T02=19.62,
         t_end=1.0,

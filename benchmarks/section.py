@@ -79,23 +79,26 @@ class CompileLog:
 
 
 class TraceCounter:
-    """Counts traces of ``classify_point`` (the function vmapped inside the jitted batch).
+    """Counts traces of ``nominal_pass`` and ``twin_pass`` (the functions vmapped inside
+    the two jitted batches of ``classify_grid``).
 
-    ``_batch.classify_batch`` looks ``classify_point`` up in its module at trace time, so
-    wrapping the module attribute counts every (re)trace without touching the library.
+    ``_batch.nominal_batch`` and ``_batch.twin_batch`` look them up in their module at
+    trace time, so wrapping the module attributes counts every (re)trace without
+    touching the library.
     """
 
     def __init__(self):
         from stickslip_jax import _batch
 
         self.count = 0
-        original = _batch.classify_point
+        for name in ("nominal_pass", "twin_pass"):
+            original = getattr(_batch, name)
 
-        def counted(*args, **kwargs):
-            self.count += 1
-            return original(*args, **kwargs)
+            def counted(*args, _original=original, **kwargs):
+                self.count += 1
+                return _original(*args, **kwargs)
 
-        _batch.classify_point = counted
+            setattr(_batch, name, counted)
 
 
 # --------------------------------------------------------------------------------------
@@ -217,6 +220,51 @@ def lane_utilisation(n_steps_in_run_order: np.ndarray, chunk_size: int) -> dict[
     }
 
 
+def two_pass_utilisation(ds, dtype, quick: bool) -> dict:
+    """Lane utilisation of the two passes as ``classify_grid`` runs them.
+
+    The nominal pass's step counts are recomputed (``_batch.nominal_batch`` on the
+    section in grid order, chunk by chunk; bit for bit those of the sweep), the twin
+    pass's are ``n_steps`` minus them; pass 1 runs in grid order, pass 2 sorted by the
+    nominal step counts (per group of ``SORT_GROUP_CHUNKS`` chunks).
+    """
+    import jax
+
+    from stickslip_jax import _batch
+
+    eng = Engine(quick, dtype)
+    chunk = int(ds.attrs["chunk_size"])
+    n_total = ds.n_steps.transpose("v0", "T01").values.ravel().astype(np.int64)
+    with jax.enable_x64(eng.dt == np.float64):
+        first = _batch.run_chunks(
+            eng.grid.points,
+            eng.protocol,
+            eng.numerics,
+            chunk_size=chunk,
+            dtype=eng.dt,
+            fn=_batch.nominal_batch,
+        )
+    n_nom = np.asarray(first["n_steps"], np.int64)
+    n_twin = n_total - n_nom
+    group = chunk * _batch.SORT_GROUP_CHUNKS
+    order = np.concatenate(
+        [
+            start + np.argsort(n_nom[start : start + group], kind="stable")
+            for start in range(0, len(n_nom), group)
+        ]
+    )
+    sorted_twin = lane_utilisation(n_twin[order], chunk)
+    return {
+        "nominal_pass_grid_order": lane_utilisation(n_nom, chunk),
+        "twin_pass_grid_order": lane_utilisation(n_twin, chunk),
+        "twin_pass_sorted_by_nominal": sorted_twin,
+        "twin_pass_oracle_sorted": lane_utilisation(np.sort(n_twin), chunk),
+        "nominal_pass_oracle_sorted": lane_utilisation(np.sort(n_nom), chunk),
+        "mean_steps_nominal_twin": [float(n_nom.mean()), float(n_twin.mean())],
+        "corr_nominal_twin": float(np.corrcoef(n_nom, n_twin)[0, 1]),
+    }
+
+
 def step_stats(n_steps: np.ndarray) -> dict[str, float]:
     n = np.asarray(n_steps, dtype=np.float64).ravel()
     return {
@@ -246,6 +294,7 @@ def part_main(args, log: CompileLog, traces: TraceCounter) -> dict:
     chunk = int(ds.attrs["chunk_size"])
     n = ds.n_steps.values.ravel()
     util = lane_utilisation(n, chunk)
+    util2 = two_pass_utilisation(ds, args.dtype, args.quick)
     stats = step_stats(n)
     status = np.bincount(ds.status.values.ravel().astype(int), minlength=5).tolist()
     res = {
@@ -258,11 +307,12 @@ def part_main(args, log: CompileLog, traces: TraceCounter) -> dict:
         "compile_cpu_s_first_minus_median": c_first - steady.median_cpu,
         "jax_compile_events_first_call": first,
         "jax_compile_events_steady_runs": again,
-        "classify_point_traces_first_call": n_traces_first,
-        "classify_point_traces_steady_runs": n_traces_steady,
+        "pass_traces_first_call": n_traces_first,
+        "pass_traces_steady_runs": n_traces_steady,
         "per_point_ms": 1e3 * steady.median / n.size,
         "n_steps": stats,
         "lane_utilisation": util,
+        "lane_utilisation_two_pass": util2,
         "status_counts": status,
         "chaotic_fraction": ds.chaotic.values.mean(axis=tuple(range(ds.chaotic.ndim - 1))).tolist(),
         "peak_rss_mib_so_far": C.peak_rss_mib(),
@@ -284,7 +334,7 @@ def part_main(args, log: CompileLog, traces: TraceCounter) -> dict:
             f"{first['backend_compiles']} / {again['backend_compiles']}",
         ],
         [
-            "classify_point traces, first call / steady runs",
+            "nominal_pass + twin_pass traces, first call / steady runs",
             f"{n_traces_first} / {n_traces_steady}",
         ],
         ["per point [ms]", 1e3 * steady.median / n.size],
@@ -294,8 +344,20 @@ def part_main(args, log: CompileLog, traces: TraceCounter) -> dict:
             f"{stats['min']:.0f} / {stats['max']:.0f}",
         ],
         [
-            "lane utilisation mean(n)/max(n): per chunk / aggregate",
+            "lane utilisation of the total n_steps in grid order (a one-pass run)",
             f"{util['mean_chunk']:.3f} / {util['aggregate']:.3f}",
+        ],
+        [
+            "utilisation, aggregate: nominal pass / twin pass sorted (grid order, oracle)",
+            f"{util2['nominal_pass_grid_order']['aggregate']:.3f} / "
+            f"{util2['twin_pass_sorted_by_nominal']['aggregate']:.3f} "
+            f"({util2['twin_pass_grid_order']['aggregate']:.3f}, "
+            f"{util2['twin_pass_oracle_sorted']['aggregate']:.3f})",
+        ],
+        [
+            "mean steps nominal / twin solve, their correlation",
+            f"{util2['mean_steps_nominal_twin'][0]:.0f} / "
+            f"{util2['mean_steps_nominal_twin'][1]:.0f}, {util2['corr_nominal_twin']:.3f}",
         ],
         ["status counts (ok, max_steps, nonfinite, escaped, error)", status],
         ["peak RSS of this process so far [MiB]", C.peak_rss_mib()],

@@ -32,10 +32,10 @@ def _available_cores() -> int:
 def init_cpu_devices(n: int) -> int:
     """Start JAX with ``n`` CPU devices, one per core, and return the local device count.
 
-    ``classify_grid`` splits every chunk over all local devices (``shard_map``), and a
-    CPU device runs its while-loop on one core, so on a CPU ``n`` devices use ``n``
-    cores (the section: 11.4 s with 2 devices against 25.9 s with 1, on 2 cores, same
-    results; benchmarks/RESULTS.md). XLA reads the device count when the backend starts,
+    ``classify_grid`` shares its chunks between all local devices, and a CPU device
+    runs its while-loop on one core, so on a CPU ``n`` devices use ``n`` cores (the
+    section: about half the time with 2 devices as with 1, on 2 cores, same results;
+    benchmarks/RESULTS.md). XLA reads the device count when the backend starts,
     so this sets ``XLA_FLAGS`` only for that moment, and does nothing when JAX has
     already started, when ``XLA_FLAGS`` already sets a device count, or for ``n <= 1``.
     On a GPU machine it only adds CPU devices; the GPU stays the default backend.

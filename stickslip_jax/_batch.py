@@ -1,14 +1,24 @@
-"""Grid -> batch: one jitted, vmapped solve per chunk of grid points.
+"""Grid -> batch: jitted, vmapped solves over chunks of grid points.
 
 The whole grid is flattened to ``N`` points and cut into chunks of ``chunk_size``
 points (the last one padded by repeating its final point, so every chunk has the same
-shape and the compiled function is reused). Each chunk is one call of a
-``jax.vmap``-ped :func:`~stickslip_jax._indicators.classify_point` under
-``eqx.filter_jit``; parameter values, protocol numbers and tolerances are traced, so
-changing them never recompiles.
+shape and the compiled function is reused). A chunk is one call of a ``jax.vmap``-ped
+function under ``eqx.filter_jit``; parameter values, protocol numbers and tolerances
+are traced, so changing them never recompiles.
 
-With more than one local JAX device, every chunk is padded to a multiple of the device
-count and split across all of them (see :mod:`stickslip_jax._sharding`).
+``classify_grid`` runs in two passes (:data:`CLASSIFY`), over groups of up to
+``SORT_GROUP_CHUNKS`` chunks: first :func:`~stickslip_jax._indicators.nominal_pass`
+chunk by chunk, then :func:`~stickslip_jax._indicators.twin_pass` over the same points
+**sorted by the nominal solve's step count**. A vmapped adaptive solve steps every lane
+until the slowest one finishes, and the twin solve's step count follows the nominal
+one's (correlation 0.98 on the paper's section), so sorted chunks waste fewer
+lane-steps: lane utilisation of the twin pass 0.70 -> 0.80 on the section, the whole
+section 1.14x faster (benchmarks/RESULTS.md). A point's result does not depend on its
+chunk (see ``CPU_CHUNK_POINTS``), so the order changes no result, bit for bit.
+
+With more than one local JAX device, the chunks of a group are shared between all of
+them, each chunk computed whole on the first free device (see
+:mod:`stickslip_jax._sharding`).
 
 With a store (see :mod:`stickslip_jax._store`), each finished chunk is written to disk
 as it completes, chunks already in the store are read instead of computed, and in a
@@ -22,6 +32,7 @@ between two chunks. It is read only when a store is used and is meant for tests 
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -33,19 +44,31 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._indicators import STATUS_MEANINGS, Numerics, Protocol, classify_point
+from ._indicators import (
+    STATUS_MEANINGS,
+    Numerics,
+    Protocol,
+    classify_point,
+    nominal_pass,
+    twin_pass,
+)
 from ._model import PARAMETER_NAMES, Params
 from ._progress import Progress, format_counts
 from ._sharding import batch_runner
 
 __all__ = [
     "BYTES_PER_POINT",
+    "CLASSIFY",
     "CPU_CHUNK_POINTS",
+    "SORT_GROUP_CHUNKS",
+    "TwoPassBatch",
     "chunk_size_for",
     "classify_batch",
     "default_max_chunk_points",
     "iter_chunks",
+    "nominal_batch",
     "run_chunks",
+    "twin_batch",
 ]
 
 logger = logging.getLogger("stickslip_jax")
@@ -64,6 +87,12 @@ BYTES_PER_POINT: int = 16 * 1024
 #: bit for bit independent of its chunk (see ``_solve._q_norm`` for larger ones).
 #: Accelerators want large batches, so there only the memory budget limits a chunk.
 CPU_CHUNK_POINTS: int = 128
+
+#: Chunks whose points are sorted together for the second pass of a two-pass sweep
+#: (:class:`TwoPassBatch`). More chunks sort better; the group's chunks are stored
+#: (and counted by the progress bar) only once its second pass is done, so a killed
+#: sweep loses at most one group. 16 chunks of 256 points take about 8 s on 2 cores.
+SORT_GROUP_CHUNKS: int = 16
 
 #: Environment variable of the test hook (see the module docstring).
 TEST_SLEEP_ENV = "STICKSLIP_JAX_TEST_CHUNK_SLEEP"
@@ -102,10 +131,10 @@ def chunk_size_for(
 
 
 def default_max_chunk_points() -> int:
-    """The default cap of a chunk: ``CPU_CHUNK_POINTS`` per local device on CPU backends,
-    no cap on accelerators (GPU, TPU)."""
+    """The default cap of a chunk: ``CPU_CHUNK_POINTS`` on CPU backends (a chunk runs
+    whole on one device), no cap on accelerators (GPU, TPU)."""
     if jax.default_backend() == "cpu":
-        return CPU_CHUNK_POINTS * jax.local_device_count()
+        return CPU_CHUNK_POINTS
     return 2**62
 
 
@@ -115,26 +144,51 @@ def classify_batch(params: Params, protocol: Protocol, numerics: Numerics) -> di
     return jax.vmap(classify_point, in_axes=(0, None, None))(params, protocol, numerics)
 
 
+@eqx.filter_jit
+def nominal_batch(params: Params, protocol: Protocol, numerics: Numerics) -> dict:
+    """``nominal_pass`` vmapped over the leading axis of every field of ``params``."""
+    return jax.vmap(nominal_pass, in_axes=(0, None, None))(params, protocol, numerics)
+
+
+@eqx.filter_jit
+def twin_batch(inputs: tuple[Params, dict], protocol: Protocol, numerics: Numerics) -> dict:
+    """``twin_pass`` vmapped over the leading axis of ``inputs = (params, nominal)``,
+    ``nominal`` being the outputs of :func:`nominal_batch` for the same points."""
+    params, nominal = inputs
+    return jax.vmap(twin_pass, in_axes=(0, 0, None, None))(params, nominal, protocol, numerics)
+
+
+@dataclasses.dataclass(frozen=True)
+class TwoPassBatch:
+    """A sweep in two passes over the same points, the second ordered by the first.
+
+    - ``first``: ``(params, protocol, numerics) -> outputs`` (leading axis the batch).
+    - ``second``: ``((params, first_outputs), protocol, numerics) -> outputs``.
+    - ``order_by``: the output of ``first`` (an integer cost, e.g. step counts) by
+      which the points of a group of chunks are sorted before the second pass.
+    """
+
+    first: Callable
+    second: Callable
+    order_by: str
+
+
+#: ``classify_grid``'s sweep: :func:`nominal_batch`, then :func:`twin_batch` ordered by
+#: the nominal solve's accepted steps. Same results as :func:`classify_batch`.
+CLASSIFY = TwoPassBatch(nominal_batch, twin_batch, "n_steps")
+
+
 def iter_chunks(n_points: int, chunk_size: int) -> Iterator[tuple[int, int]]:
     """``(start, stop)`` of each chunk of ``range(n_points)``."""
     for start in range(0, n_points, chunk_size):
         yield start, min(start + chunk_size, n_points)
 
 
-def chunk_params(
-    points: dict[str, np.ndarray], start: int, stop: int, size: int, dtype, sharding=None
-) -> Params:
-    """The parameters of one chunk, padded to ``size`` points (placed by ``sharding``)."""
-    n = stop - start
+def chunk_params(points: dict[str, np.ndarray], start: int, stop: int, size: int, dtype) -> Params:
+    """The parameters of one chunk, padded to ``size`` points."""
     fields = {}
     for name in PARAMETER_NAMES:
-        vals = points[name][start:stop]
-        if n < size:
-            vals = np.concatenate([vals, np.repeat(vals[-1:], size - n)])
-        if sharding is None:
-            fields[name] = jnp.asarray(vals, dtype=dtype)
-        else:
-            fields[name] = jax.device_put(np.asarray(vals, dtype=dtype), sharding)
+        fields[name] = jnp.asarray(_pad(np.asarray(points[name][start:stop]), size), dtype=dtype)
     return Params(**fields)
 
 
@@ -173,10 +227,71 @@ class _Outputs:
                 self.counts[STATUS_MEANINGS[code]] += int(c)
 
 
-def _compute(runner, points, start, stop, padded, protocol, numerics, dtype) -> dict:
-    params = chunk_params(points, start, stop, padded, dtype, runner.sharding)
-    out = runner(params, protocol, numerics)
-    return jax.tree_util.tree_map(lambda a, n=stop - start: np.asarray(a)[:n], out)
+def _pad(a: np.ndarray, size: int) -> np.ndarray:
+    """``a`` padded along its first axis to ``size`` by repeating its last row."""
+    n = len(a)
+    return a if n >= size else np.concatenate([a, np.repeat(a[-1:], size - n, axis=0)])
+
+
+def _groups(chunks: list, size: int) -> Iterator[list]:
+    for i in range(0, len(chunks), size):
+        yield chunks[i : i + size]
+
+
+def _concat(pieces: list[dict]) -> dict[str, np.ndarray]:
+    return {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
+
+
+def _map_chunks(runner, points, bounds, chunk_size, protocol, numerics, dtype, extra=None):
+    """The outputs of ``runner`` over the chunks ``bounds`` of ``points``, concatenated;
+    with ``extra`` (a dict of NumPy arrays over the same points) each chunk's batch is
+    ``(params, extra chunk)``. The chunks are handed out to the devices in the order
+    given; the result is in the order of the points."""
+    batches = []
+    for s, e in bounds:
+        params = chunk_params(points, s, e, chunk_size, dtype)
+        if extra is not None:
+            params = (params, {k: _pad(v[s:e], chunk_size) for k, v in extra.items()})
+        batches.append(params)
+    outs = runner.map(batches, protocol, numerics)
+    by_start = sorted(zip(bounds, outs, strict=True), key=lambda x: x[0][0])
+    return _concat([{k: v[: e - s] for k, v in o.items()} for (s, e), o in by_start])
+
+
+def _compute_group(fn, runners, points, bounds, chunk_size, protocol, numerics, dtype):
+    """The outputs of the chunks ``bounds`` (a list of ``(start, stop)``), one dict each.
+
+    A single-pass ``fn`` computes each chunk; a :class:`TwoPassBatch` runs its first
+    pass over the chunks, sorts all their points by ``order_by`` (a stable sort) and
+    runs the second pass over the sorted points in chunks of ``chunk_size``, the most
+    expensive chunk first (so that on several devices the last chunks to start are
+    the cheap ones).
+    """
+    index = np.concatenate([np.arange(s, e) for s, e in bounds])
+    sub = {k: np.asarray(v)[index] for k, v in points.items()}
+    n = len(index)
+    local = list(iter_chunks(n, chunk_size))
+    if not isinstance(fn, TwoPassBatch):
+        (runner,) = runners
+        out = _map_chunks(runner, sub, local, chunk_size, protocol, numerics, dtype)
+    else:
+        first_runner, second_runner = runners
+        first = _map_chunks(first_runner, sub, local, chunk_size, protocol, numerics, dtype)
+        order = np.argsort(first[fn.order_by], kind="stable")
+        sub = {k: v[order] for k, v in sub.items()}
+        first = {k: v[order] for k, v in first.items()}
+        second = _map_chunks(
+            second_runner, sub, local[::-1], chunk_size, protocol, numerics, dtype, extra=first
+        )
+        out = {}
+        for k, v in second.items():
+            out[k] = np.empty_like(v)
+            out[k][order] = v
+    pieces, at = [], 0
+    for s, e in bounds:
+        pieces.append({k: v[at : at + e - s] for k, v in out.items()})
+        at += e - s
+    return pieces
 
 
 def _chunk_points(points, grid, start, stop):
@@ -190,7 +305,7 @@ def run_chunks(
     *,
     chunk_size: int,
     dtype,
-    fn: Callable = classify_batch,
+    fn: Callable | TwoPassBatch = CLASSIFY,
     on_chunk: Callable[[int, int], None] | None = None,
     grid=None,
     store=None,
@@ -201,6 +316,9 @@ def run_chunks(
 ) -> dict[str, np.ndarray]:
     """Run ``fn`` over all points chunk by chunk; outputs concatenated as NumPy arrays.
 
+    - ``fn``: a batch function ``(params, protocol, numerics) -> outputs``, or a
+      :class:`TwoPassBatch` (default :data:`CLASSIFY`), run over groups of
+      ``SORT_GROUP_CHUNKS`` chunks.
     - ``on_chunk(n, total)`` is called after each computed chunk; a
       :class:`~stickslip_jax._progress.Progress` also gets ``start`` and ``finish``.
     - ``store`` (a directory; needs ``grid``, the :class:`~stickslip_jax._grid.Grid` of
@@ -209,11 +327,16 @@ def run_chunks(
       ``i % process_count == process_index`` (default: ``jax.process_index()`` /
       ``jax.process_count()``), then waits up to ``wait`` seconds (``None``: until
       they are there) for the other chunks.
-    - ``devices``: the devices each chunk is split across (default all local ones).
+    - ``devices``: the devices the chunks are shared between (default all local ones;
+      see :mod:`stickslip_jax._sharding`).
     """
     n_points = len(points[PARAMETER_NAMES[0]])
-    runner = batch_runner(fn, devices)
-    padded = runner.padded_size(chunk_size)
+    fns = (fn.first, fn.second) if isinstance(fn, TwoPassBatch) else (fn,)
+    runners = tuple(batch_runner(f, devices) for f in fns)
+
+    def compute(bounds):
+        return _compute_group(fn, runners, points, bounds, chunk_size, protocol, numerics, dtype)
+
     if store is None:
         if process_index is not None or process_count is not None or wait is not None:
             raise ValueError(
@@ -221,14 +344,11 @@ def run_chunks(
                 "processes through a store; give `store=` as well."
             )
         outputs = _Outputs(n_points)
-        for start, stop in iter_chunks(n_points, chunk_size):
-            outputs.put(
-                start,
-                _compute(runner, points, start, stop, padded, protocol, numerics, dtype),
-                "chunk",
-            )
-            if on_chunk is not None:
-                on_chunk(stop - start, n_points)
+        for group in _groups(list(iter_chunks(n_points, chunk_size)), SORT_GROUP_CHUNKS):
+            for (start, stop), piece in zip(group, compute(group), strict=True):
+                outputs.put(start, piece, "chunk")
+                if on_chunk is not None:
+                    on_chunk(stop - start, n_points)
         if isinstance(on_chunk, Progress) and "status" in (outputs.arrays or {}):
             on_chunk.finish(f"{n_points} points: {format_counts(outputs.counts)}")
         assert outputs.arrays is not None
@@ -246,8 +366,7 @@ def run_chunks(
         process_index=process_index,
         process_count=process_count,
         wait=wait,
-        runner=runner,
-        padded=padded,
+        compute=compute,
     )
 
 
@@ -280,14 +399,13 @@ def _run_with_store(
     process_index,
     process_count,
     wait,
-    runner,
-    padded,
+    compute,
 ) -> dict[str, np.ndarray]:
     from ._store import ChunkStore, StoreIncompleteError, sweep_config
 
     if grid is None:
         raise ValueError("a store needs the grid of the points (`grid=`).")
-    if fn is not classify_batch:
+    if fn is not CLASSIFY:
         raise ValueError("stores hold classify_grid sweeps only.")
     if wait is not None and not (isinstance(wait, int | float) and wait >= 0):
         raise ValueError(f"`wait` must be a non-negative number of seconds or None, got {wait!r}.")
@@ -327,32 +445,38 @@ def _run_with_store(
     computed = 0
     if todo:
         st.prepare_writes()
-    for i in todo:
-        start, stop = st.bounds(i)
-        if st.has(i):  # written meanwhile by another process
-            load(i)
+    for group in _groups(todo, SORT_GROUP_CHUNKS):
+        fresh = []
+        for i in group:
+            if st.has(i):  # written meanwhile by another process
+                load(i)
+                if on_chunk is not None:
+                    start, stop = st.bounds(i)
+                    on_chunk(stop - start, n_points)
+            else:
+                fresh.append(i)
+        if not fresh:
+            continue
+        bounds = [st.bounds(i) for i in fresh]
+        for i, (start, stop), piece in zip(fresh, bounds, compute(bounds), strict=True):
+            counts = dict.fromkeys(STATUS_MEANINGS, 0)
+            if "status" in piece:
+                codes = np.bincount(np.asarray(piece["status"], np.int64), minlength=len(counts))
+                counts = {STATUS_MEANINGS[c]: int(v) for c, v in enumerate(codes[: len(counts)])}
+            st.write(
+                i,
+                piece,
+                _chunk_points(points, grid, start, stop),
+                process_index=index,
+                status_counts=counts,
+            )
+            outputs.put(start, piece, f"chunk {i}")
+            loaded.add(i)
+            computed += 1
             if on_chunk is not None:
                 on_chunk(stop - start, n_points)
-            continue
-        piece = _compute(runner, points, start, stop, padded, protocol, numerics, dtype)
-        counts = dict.fromkeys(STATUS_MEANINGS, 0)
-        if "status" in piece:
-            codes = np.bincount(np.asarray(piece["status"], np.int64), minlength=len(counts))
-            counts = {STATUS_MEANINGS[c]: int(v) for c, v in enumerate(codes[: len(counts)])}
-        st.write(
-            i,
-            piece,
-            _chunk_points(points, grid, start, stop),
-            process_index=index,
-            status_counts=counts,
-        )
-        outputs.put(start, piece, f"chunk {i}")
-        loaded.add(i)
-        computed += 1
-        if on_chunk is not None:
-            on_chunk(stop - start, n_points)
-        if sleep > 0:
-            time.sleep(sleep)
+            if sleep > 0:
+                time.sleep(sleep)
 
     # Chunks of other processes (or written meanwhile): wait for them.
     deadline = None if wait is None else time.monotonic() + float(wait)

@@ -170,12 +170,15 @@ def classify_grid(
     runs under ``jax.enable_x64`` accordingly).
 
     **Execution:** ``chunk_size`` points per vmapped batch (default: as many as fit
-    ``memory_budget`` bytes, at most 128 per local device on a CPU backend, where a
-    vmapped adaptive solve wastes fewer lane-steps in smaller batches), ``progress``
-    prints points done, rate and ETA to stderr (rewritten in place on a terminal; in a
-    log, a line at most every 30 s) and at the end the number of points per status.
-    Each chunk is split across all local JAX devices (padded to a multiple of their
-    number); the results are the same as on one device.
+    ``memory_budget`` bytes, at most 128 on a CPU backend, where a vmapped adaptive
+    solve wastes fewer lane-steps in smaller batches), ``progress`` prints points done,
+    rate and ETA to stderr (rewritten in place on a terminal; in a log, a line at most
+    every 30 s) and at the end the number of points per status. The nominal solves of
+    up to 16 chunks run first, then their twin solves with the points sorted by the
+    nominal solve's step count (lanes of similar cost share a batch). The chunks are
+    shared between all local JAX devices, each running whole on the first free one.
+    A point's result does not depend on its chunk, the order or the devices (bit for
+    bit, up to 256 points per chunk on a CPU).
 
     **Store** (long sweeps that survive a kill, a full disk or a pre-empted job):
 

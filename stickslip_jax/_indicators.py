@@ -1,6 +1,7 @@
 """Solve -> reductions: the paper's indicators for one parameter point.
 
-Two solves per point (paper, sections 3-5):
+Two solves per point (paper, sections 3-5), in two passes (:func:`nominal_pass`, then
+:func:`twin_pass`; :func:`classify_point` is the two together):
 
 1. the nominal trajectory, accumulating the extrema of ``x_i`` over the analysis
    window (characteristic amplitudes ``A_i``, eq. after (2)) and the stick intervals
@@ -42,7 +43,9 @@ __all__ = [
     "Numerics",
     "Protocol",
     "classify_point",
+    "nominal_pass",
     "status_of",
+    "twin_pass",
 ]
 
 #: Status flags of a point (CF ``flag_meanings``, values 0..4).
@@ -157,22 +160,38 @@ def _safe_ratio(num, den):
     return jnp.where(den > 0, num / jnp.where(den > 0, den, 1), jnp.where(num > 0, jnp.inf, 0))
 
 
-def classify_point(params: Params, protocol: Protocol, numerics: Numerics) -> dict[str, Array]:
-    """All indicators of one parameter point (vmap this over a batch).
+def nominal_pass(params: Params, protocol: Protocol, numerics: Numerics) -> dict[str, Array]:
+    """Pass 1 of :func:`classify_point`: the nominal solve and its reductions.
 
-    Returns a dict of arrays: per oscillator (shape ``(2,)``) ``amplitude``,
-    ``max_stick_time``, ``stick_count``, ``stick_fraction``, ``stick_class``,
-    ``brief_stick``; per point ``status`` (the first failure of the nominal and twin
-    solves) and ``n_steps`` (accepted steps of the nominal and twin solves). Per
-    indicator of ``numerics.indicators``: ``"twin"`` ``divergence``, ``chaotic`` (per
-    oscillator), ``hyperchaotic``; ``"lyapunov"`` ``lyapunov`` and ``lyapunov_status``;
-    ``"orbit"`` ``orbit_divergence``, ``orbit_chaotic`` (per oscillator),
-    ``orbit_phase_shift``; ``"zero_one"`` ``zero_one`` (per oscillator) and
-    ``zero_one_status``.
+    Returns a dict of arrays: per oscillator (shape ``(2,)``) ``amplitude`` [m] (not yet
+    masked by the status), ``stick_longest`` [s], ``stick_count`` and ``stick_total``
+    [s] (inside the analysis window); per point ``status`` and ``n_steps`` (accepted
+    steps) of the nominal solve. The twin solve's initial shift needs ``amplitude``, so
+    a sweep runs this pass over its points first; ``n_steps`` then orders the points of
+    :func:`twin_pass` (see ``stickslip_jax._batch``).
+    """
+    args = make_args(params, protocol, numerics)
+    nominal = _solve(protocol.y0[None], args, numerics, WindowMonitor())
+    acc = nominal.acc
+    sticks = close_stick_statistics(acc, nominal.y, args)
+    return {
+        "amplitude": 0.5 * (acc["xmax"] - acc["xmin"]),
+        "stick_longest": sticks["longest"],
+        "stick_count": sticks["count"],
+        "stick_total": sticks["total"],
+        "status": status_of(nominal),
+        "n_steps": nominal.num_accepted_steps,
+    }
 
-    ``status`` covers the nominal and twin solves (which ``"orbit"`` shares); the
-    separate solves of ``"lyapunov"`` and ``"zero_one"`` have their own status, and a
-    failure there sets only their own output to NaN.
+
+def twin_pass(
+    params: Params, nominal: dict[str, Array], protocol: Protocol, numerics: Numerics
+) -> dict[str, Array]:
+    """Pass 2 of :func:`classify_point`, from the outputs of :func:`nominal_pass`.
+
+    The twin solve (when ``"twin"`` or ``"orbit"`` is among the indicators), the
+    separate solves of ``"lyapunov"`` and ``"zero_one"``, the stick classes and
+    condition (5), and the status masking; returns the dict of :func:`classify_point`.
     """
     indicators = numerics.indicators
     twin_test = find_indicator(indicators, "twin")
@@ -181,13 +200,11 @@ def classify_point(params: Params, protocol: Protocol, numerics: Numerics) -> di
     zero_one = find_indicator(indicators, "zero_one")
     args = make_args(params, protocol, numerics)
     q0 = protocol.y0
-    nominal = _solve(q0[None], args, numerics, WindowMonitor())
-    acc = nominal.acc
-    amplitude = 0.5 * (acc["xmax"] - acc["xmin"])
-    sticks = close_stick_statistics(acc, nominal.y, args)
+    amplitude = nominal["amplitude"]
+    sticks = {k: nominal[f"stick_{k}"] for k in ("longest", "count", "total")}
     window = protocol.t_end - protocol.t_transient
-    statuses = [status_of(nominal)]
-    n_steps = nominal.num_accepted_steps
+    statuses = [nominal["status"]]
+    n_steps = nominal["n_steps"]
     floats: dict[str, Array] = {}
     flags: dict[str, Array] = {}
 
@@ -260,3 +277,27 @@ def classify_point(params: Params, protocol: Protocol, numerics: Numerics) -> di
     result.update({k: flag(v) for k, v in flags.items()})
     result.update(own_status)
     return result
+
+
+def classify_point(params: Params, protocol: Protocol, numerics: Numerics) -> dict[str, Array]:
+    """All indicators of one parameter point (vmap this over a batch).
+
+    Returns a dict of arrays: per oscillator (shape ``(2,)``) ``amplitude``,
+    ``max_stick_time``, ``stick_count``, ``stick_fraction``, ``stick_class``,
+    ``brief_stick``; per point ``status`` (the first failure of the nominal and twin
+    solves) and ``n_steps`` (accepted steps of the nominal and twin solves). Per
+    indicator of ``numerics.indicators``: ``"twin"`` ``divergence``, ``chaotic`` (per
+    oscillator), ``hyperchaotic``; ``"lyapunov"`` ``lyapunov`` and ``lyapunov_status``;
+    ``"orbit"`` ``orbit_divergence``, ``orbit_chaotic`` (per oscillator),
+    ``orbit_phase_shift``; ``"zero_one"`` ``zero_one`` (per oscillator) and
+    ``zero_one_status``.
+
+    ``status`` covers the nominal and twin solves (which ``"orbit"`` shares); the
+    separate solves of ``"lyapunov"`` and ``"zero_one"`` have their own status, and a
+    failure there sets only their own output to NaN.
+
+    It is :func:`twin_pass` of :func:`nominal_pass`; a sweep runs the two passes
+    separately (same results, bit for bit), so that it can order the points of the
+    second pass by the cost of the first.
+    """
+    return twin_pass(params, nominal_pass(params, protocol, numerics), protocol, numerics)

@@ -1,87 +1,123 @@
-"""All local devices: one chunk's batch split across every JAX device of this process.
+"""All local devices: the chunks of a sweep shared between every JAX device of this process.
 
-With more than one local device the batch axis of the chunk is sharded over a 1-D
-``jax.sharding.Mesh`` (axis ``"batch"``) and the vmapped solve runs under
-``jax.shard_map``: every device integrates its own slice with its own ``while_loop``,
-so a device whose points finish early does not wait for the others at every step (as it
-would if XLA's SPMD partitioner kept the vmapped loop in lock step). Every point's
-computation is the same as on one device, so the results are identical.
+A :class:`BatchRunner` runs a batch function over a list of chunks. With one device it
+calls the function chunk by chunk. With several, one worker thread per device takes the
+next chunk as soon as its device is free and runs the whole chunk there (JAX releases
+the GIL while a computation runs, so the devices compute at the same time). A device
+whose chunk finishes early starts the next one instead of waiting for the slowest device
+of the chunk, as it would if the chunk were split across the devices (``shard_map``):
+on the paper's section with two XLA CPU devices the queue is 1.08x faster than the split
+(benchmarks/RESULTS.md). Every chunk is computed exactly as on one device, so the
+results are identical, bit for bit.
 
-The chunk is padded to a multiple of the device count by the chunk loop (repeating its
-last point). Protocol and numerics are replicated. On a single device the batch
-function is called as it is.
-
-Multi-host: each process shards over its own ``jax.local_devices()`` only; the sweep
-itself is split between processes by chunk ownership in the store (see
-``stickslip_jax._store``), so no cross-host communication is needed.
+Multi-host: each process uses its own ``jax.local_devices()`` only; the sweep itself is
+split between processes by chunk ownership in the store (see ``stickslip_jax._store``),
+so no cross-host communication is needed.
 """
 
 from __future__ import annotations
 
 import functools
+import queue
+import threading
 from collections.abc import Callable, Sequence
+from typing import Any
 
-import equinox as eqx
 import jax
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["AXIS", "BatchRunner", "batch_runner"]
+__all__ = ["BatchRunner", "batch_runner"]
 
-#: Name of the mesh axis the batch is split over.
-AXIS = "batch"
+#: Seconds between two looks of the calling thread at its workers (so that a
+#: KeyboardInterrupt is seen while the devices compute).
+_JOIN_POLL: float = 0.2
+
+
+def _to_numpy(out: Any) -> Any:
+    return jax.tree_util.tree_map(np.asarray, out)
 
 
 class BatchRunner:
     """A batch function bound to devices.
 
-    - ``fn``: the callable ``(params, protocol, numerics) -> outputs``, leading axis the
-      batch.
-    - ``n_devices``: batch sizes must be a multiple of it.
-    - ``sharding``: where to put the batch (``None`` on a single device).
+    - ``fn``: the callable ``(batch, protocol, numerics) -> outputs``; ``batch`` is a
+      pytree of arrays with the points along the leading axis.
+    - ``devices``: the devices the chunks are shared between.
     """
 
     def __init__(self, fn: Callable, devices: tuple[jax.Device, ...]):
+        self.fn = fn
         self.devices = devices
         self.n_devices = len(devices)
+
+    def map(self, batches: Sequence[Any], protocol, numerics) -> list[Any]:
+        """``fn(batch, protocol, numerics)`` for every batch, as NumPy outputs in order.
+
+        With several devices the batches are taken in order by the first free device
+        (give the most expensive first); each is placed there with
+        ``jax.device_put``. ``protocol`` and ``numerics`` are passed as they are (placing
+        them would turn their Python-number leaves into traced arrays, a different
+        compiled function). The workers run under the caller's ``jax_enable_x64`` and
+        ``jax_numpy_dtype_promotion`` (configuration contexts are per thread). An
+        exception in any batch stops the others from starting and is raised here.
+        """
+        batches = list(batches)
+        if not batches:
+            return []
         if self.n_devices == 1:
-            self.fn = fn
-            self.sharding = None
-        else:
-            mesh = Mesh(np.asarray(devices), (AXIS,))
-            self.sharding = NamedSharding(mesh, PartitionSpec(AXIS))
-            self.fn = _shard_mapped(fn, mesh)
+            device = self.devices[0]
+            return [
+                _to_numpy(self.fn(jax.device_put(b, device), protocol, numerics)) for b in batches
+            ]
+        # Trace once here, so that the workers only compile (one executable per device)
+        # and run: two threads calling a new function at once would both trace it.
+        jax.eval_shape(self.fn, batches[0], protocol, numerics)
+        todo: queue.SimpleQueue = queue.SimpleQueue()
+        for i, b in enumerate(batches):
+            todo.put((i, b))
+        results: list[Any] = [None] * len(batches)
+        errors: list[BaseException] = []
+        stop = threading.Event()
 
-    def padded_size(self, size: int) -> int:
-        """``size`` rounded up to a multiple of the device count."""
-        return -(-int(size) // self.n_devices) * self.n_devices
+        # JAX's configuration contexts are per thread: the workers run under the
+        # caller's (``classify_grid`` computes under ``jax.enable_x64``).
+        x64 = bool(jax.config.jax_enable_x64)
+        promotion = jax.config.jax_numpy_dtype_promotion
 
-    def __call__(self, params, protocol, numerics):
-        return self.fn(params, protocol, numerics)
+        def work(device):
+            with jax.enable_x64(x64), jax.numpy_dtype_promotion(promotion):
+                _work(device)
 
+        def _work(device):
+            while not stop.is_set():
+                try:
+                    i, b = todo.get_nowait()
+                except queue.Empty:
+                    return
+                try:
+                    out = self.fn(jax.device_put(b, device), protocol, numerics)
+                    results[i] = _to_numpy(out)
+                except BaseException as e:  # re-raised in the calling thread
+                    errors.append(e)
+                    stop.set()
+                    return
 
-def _shard_mapped(fn: Callable, mesh: Mesh) -> Callable:
-    @eqx.filter_jit
-    def sharded(params, protocol, numerics):
-        # Arrays go through shard_map (replicated); the rest (solver, static fields)
-        # is closed over.
-        dynamic, static = eqx.partition((protocol, numerics), eqx.is_array)
-
-        def local(p, d):
-            pr, nu = eqx.combine(d, static)
-            return fn(p, pr, nu)
-
-        return jax.shard_map(
-            local,
-            mesh=mesh,
-            in_specs=(PartitionSpec(AXIS), PartitionSpec()),
-            out_specs=PartitionSpec(AXIS),
-            # diffrax's loops mix replicated and per-device values freely; every value
-            # here is per-device, so the varying-axes check is switched off.
-            check_vma=False,
-        )(params, dynamic)
-
-    return sharded
+        workers = [
+            threading.Thread(target=work, args=(d,), name=f"stickslip_jax-{d}", daemon=True)
+            for d in self.devices[: len(batches)]
+        ]
+        for w in workers:
+            w.start()
+        try:
+            for w in workers:
+                while w.is_alive():
+                    w.join(_JOIN_POLL)
+        except BaseException:
+            stop.set()  # the running batches finish in the background; no new ones start
+            raise
+        if errors:
+            raise errors[0]
+        return results
 
 
 @functools.lru_cache(maxsize=32)
@@ -90,12 +126,7 @@ def _cached_runner(fn: Callable, devices: tuple[jax.Device, ...]) -> BatchRunner
 
 
 def batch_runner(fn: Callable, devices: Sequence[jax.Device] | None = None) -> BatchRunner:
-    """``fn`` over ``devices`` (default: ``jax.local_devices()``), cached per pair.
-
-    The cache keeps one compiled sharded function per ``(fn, devices)``, so repeated
-    sweeps do not recompile; pass the same ``fn`` object each time (a fresh lambda
-    per call recompiles on more than one device).
-    """
+    """``fn`` over ``devices`` (default: ``jax.local_devices()``), cached per pair."""
     devs = tuple(jax.local_devices() if devices is None else devices)
     if not devs:
         raise ValueError("`devices` must name at least one JAX device.")

@@ -402,7 +402,7 @@ def _combination(coeffs, ks: list, dtype) -> PyTree[Array]:
     between batch sizes (measured on an AVX-512 CPU: an even and an odd number of lanes
     disagree; with ``--xla_cpu_max_isa=AVX2`` they agree), so a point's result would
     depend on how many points share its batch. With the dot a point's result is
-    independent of its batch, bit for bit, up to 256 points per device on the CPU
+    independent of its batch, bit for bit, up to 256 points per batch on the CPU
     (``tests/test_batch.py``; see :func:`_q_norm` for larger batches).
     """
     return _stage_dot(coeffs, jtu.tree_map(lambda *leaves: jnp.stack(leaves), *ks), dtype)
@@ -582,11 +582,11 @@ def _q_norm(tree: dict) -> Array:
     """RMS norm over the continuous state only (the flags carry no error).
 
     A batch-size limit of bit-for-bit reproducibility lives here: from 4096 values
-    (512 points per device in the twin solve, 1024 in the nominal one) XLA's CPU
+    (512 points per batch in the twin solve, 1024 in the nominal one) XLA's CPU
     backend hands this batched reduction to YNNPACK, whose summation order differs from
     its own, so step decisions, and through them results, change in the last bits
     (measured in benchmarks/RESULTS.md, section 0). Writing the sum out instead made odd batch sizes
-    disagree (measured), so the default CPU chunks (128 per device) stay below the limit;
+    disagree (measured), so the default CPU chunks (128 points) stay below the limit;
     ``XLA_FLAGS=--xla_cpu_experimental_ynn_fusion_type=-LIBRARY_FUSION_TYPE_REDUCE``
     removes it.
     """

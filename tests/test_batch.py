@@ -34,8 +34,11 @@ def test_chunking_does_not_change_results():
 
 
 def test_no_recompilation_across_values(monkeypatch):
-    counted = eqx.debug.assert_max_traces(batch_module.classify_point, max_traces=1)
-    monkeypatch.setattr(batch_module, "classify_point", counted)
+    # The two passes of a sweep, each traced once (nominal_batch and twin_batch look
+    # them up in the module at trace time).
+    for name in ("nominal_pass", "twin_pass"):
+        counted = eqx.debug.assert_max_traces(getattr(batch_module, name), max_traces=1)
+        monkeypatch.setattr(batch_module, name, counted)
     # A chunk size no other test uses, so the first call below traces exactly once.
     kwargs = {"chunk_size": 5, "T02": 19.62}
     ss.classify_grid(v0=np.array([1.0, 2.0]), T01=np.array([10.0, 20.0]), **kwargs)

@@ -576,8 +576,11 @@ def test_default_output_unchanged(model):
 
 
 def test_no_recompilation_across_values(monkeypatch):
-    counted = eqx.debug.assert_max_traces(batch_module.classify_point, max_traces=1)
-    monkeypatch.setattr(batch_module, "classify_point", counted)
+    # The two passes of a sweep, each traced once (nominal_batch and twin_batch look
+    # them up in the module at trace time).
+    for name in ("nominal_pass", "twin_pass"):
+        counted = eqx.debug.assert_max_traces(getattr(batch_module, name), max_traces=1)
+        monkeypatch.setattr(batch_module, name, counted)
     # Short runs; a chunk size no other test uses, so the first call traces once.
     base = {"chunk_size": 3, "T02": 19.62, "t_end": 30.0, "t_transient": 15.0}
     ss.classify_grid(

@@ -1,4 +1,4 @@
-"""All local devices: a chunk split across two (forced) CPU devices gives the results of
+"""All local devices: chunks shared between two (forced) CPU devices give the results of
 one device. Multi-device runs happen in a subprocess with
 ``XLA_FLAGS=--xla_force_host_platform_device_count=2``."""
 
@@ -18,7 +18,7 @@ from stickslip_jax._sharding import batch_runner
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# 8 points; chunks of 3 (the last one 2), padded to 4 = 2 per device.
+# 8 points; chunks of 3 (the last one 2, padded to 3), shared between the devices.
 KW = {
     "v0": [1.0, 2.5, 3.0, 3.5],
     "T01": [10.0, 30.0],
@@ -47,6 +47,25 @@ SCRIPT = textwrap.dedent(
     devices = jax.local_devices()
     assert len(devices) == 2, devices
     assert batch_runner(classify_batch).n_devices == 2
+
+    # The queue: outputs in the order of the batches, whichever device ran them; an
+    # error in one batch is raised in the caller; the workers compute under the
+    # caller's x64 setting.
+    runner = batch_runner(lambda b, p, n: b * p + n, devices)
+    with jax.enable_x64(True):
+        outs = runner.map([np.full(2, float(i)) for i in range(7)], 2.0, 1.0)
+    assert [o.tolist() for o in outs] == [[2.0 * i + 1] * 2 for i in range(7)], outs
+    assert all(o.dtype == np.float64 for o in outs)
+    def fail(b, p, n):
+        if b.shape[0] == 4:
+            raise RuntimeError("batch 3")
+        return b
+    try:
+        batch_runner(fail, devices).map([np.zeros(i + 1) for i in range(6)], 0, 0)
+    except RuntimeError as e:
+        assert str(e) == "batch 3"
+    else:
+        raise AssertionError("no error")
 
     # The chunk loop on one device and on both: bitwise the same.
     dt = np.dtype("float64")
@@ -113,8 +132,8 @@ def test_two_devices_give_the_results_of_one(tmp_path):
 def test_single_device_runner():
     runner = batch_runner(classify_batch)
     assert runner is batch_runner(classify_batch)  # cached: no recompilation
-    assert runner.n_devices == 1 and runner.sharding is None
+    assert runner.n_devices == 1
     assert runner.fn is classify_batch
-    assert runner.padded_size(3) == 3
+    assert runner.map([], None, None) == []
     with pytest.raises(ValueError, match="at least one"):
         batch_runner(classify_batch, devices=[])
