@@ -226,7 +226,7 @@ def two_pass_utilisation(ds, dtype, quick: bool) -> dict:
     The nominal pass's step counts are recomputed (``_batch.nominal_batch`` on the
     section in grid order, chunk by chunk; bit for bit those of the sweep), the twin
     pass's are ``n_steps`` minus them; pass 1 runs in grid order, pass 2 sorted by the
-    nominal step counts (per group of ``SORT_GROUP_CHUNKS`` chunks).
+    nominal step counts (per group of ``SORT_GROUP_CHUNKS`` chunks per device).
     """
     import jax
 
@@ -246,7 +246,7 @@ def two_pass_utilisation(ds, dtype, quick: bool) -> dict:
         )
     n_nom = np.asarray(first["n_steps"], np.int64)
     n_twin = n_total - n_nom
-    group = chunk * _batch.SORT_GROUP_CHUNKS
+    group = chunk * _batch.SORT_GROUP_CHUNKS * jax.local_device_count()
     order = np.concatenate(
         [
             start + np.argsort(n_nom[start : start + group], kind="stable")

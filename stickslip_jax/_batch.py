@@ -7,7 +7,7 @@ function under ``eqx.filter_jit``; parameter values, protocol numbers and tolera
 are traced, so changing them never recompiles.
 
 ``classify_grid`` runs in two passes (:data:`CLASSIFY`), over groups of up to
-``SORT_GROUP_CHUNKS`` chunks: first :func:`~stickslip_jax._indicators.nominal_pass`
+``SORT_GROUP_CHUNKS`` chunks per local device: first :func:`~stickslip_jax._indicators.nominal_pass`
 chunk by chunk, then :func:`~stickslip_jax._indicators.twin_pass` over the same points
 **sorted by the nominal solve's step count**. A vmapped adaptive solve steps every lane
 until the slowest one finishes, and the twin solve's step count follows the nominal
@@ -88,10 +88,14 @@ BYTES_PER_POINT: int = 16 * 1024
 #: Accelerators want large batches, so there only the memory budget limits a chunk.
 CPU_CHUNK_POINTS: int = 128
 
-#: Chunks whose points are sorted together for the second pass of a two-pass sweep
-#: (:class:`TwoPassBatch`). More chunks sort better; the group's chunks are stored
-#: (and counted by the progress bar) only once its second pass is done, so a killed
-#: sweep loses at most one group. 16 chunks of 256 points take about 8 s on 2 cores.
+#: Chunks per local device of a group: the chunks of a group are computed together,
+#: each pass shared between the devices, and the points of a two-pass sweep
+#: (:class:`TwoPassBatch`) are sorted over the whole group for its second pass. More
+#: chunks sort better and leave the devices idle less often (every pass of a group
+#: ends when its last chunk does); the group's chunks are stored (and counted by the
+#: progress bar) only once its second pass is done, so a killed sweep loses at most one
+#: group. The section (2040 points, 16 chunks of 128) is one group; on 2 cores a group
+#: of 32 chunks takes about 8 s.
 SORT_GROUP_CHUNKS: int = 16
 
 #: Environment variable of the test hook (see the module docstring).
@@ -318,7 +322,7 @@ def run_chunks(
 
     - ``fn``: a batch function ``(params, protocol, numerics) -> outputs``, or a
       :class:`TwoPassBatch` (default :data:`CLASSIFY`), run over groups of
-      ``SORT_GROUP_CHUNKS`` chunks.
+      ``SORT_GROUP_CHUNKS`` chunks per device.
     - ``on_chunk(n, total)`` is called after each computed chunk; a
       :class:`~stickslip_jax._progress.Progress` also gets ``start`` and ``finish``.
     - ``store`` (a directory; needs ``grid``, the :class:`~stickslip_jax._grid.Grid` of
@@ -333,6 +337,7 @@ def run_chunks(
     n_points = len(points[PARAMETER_NAMES[0]])
     fns = (fn.first, fn.second) if isinstance(fn, TwoPassBatch) else (fn,)
     runners = tuple(batch_runner(f, devices) for f in fns)
+    group_chunks = SORT_GROUP_CHUNKS * runners[0].n_devices
 
     def compute(bounds):
         return _compute_group(fn, runners, points, bounds, chunk_size, protocol, numerics, dtype)
@@ -344,7 +349,7 @@ def run_chunks(
                 "processes through a store; give `store=` as well."
             )
         outputs = _Outputs(n_points)
-        for group in _groups(list(iter_chunks(n_points, chunk_size)), SORT_GROUP_CHUNKS):
+        for group in _groups(list(iter_chunks(n_points, chunk_size)), group_chunks):
             for (start, stop), piece in zip(group, compute(group), strict=True):
                 outputs.put(start, piece, "chunk")
                 if on_chunk is not None:
@@ -367,6 +372,7 @@ def run_chunks(
         process_count=process_count,
         wait=wait,
         compute=compute,
+        group_chunks=group_chunks,
     )
 
 
@@ -400,6 +406,7 @@ def _run_with_store(
     process_count,
     wait,
     compute,
+    group_chunks,
 ) -> dict[str, np.ndarray]:
     from ._store import ChunkStore, StoreIncompleteError, sweep_config
 
@@ -445,7 +452,7 @@ def _run_with_store(
     computed = 0
     if todo:
         st.prepare_writes()
-    for group in _groups(todo, SORT_GROUP_CHUNKS):
+    for group in _groups(todo, group_chunks):
         fresh = []
         for i in group:
             if st.has(i):  # written meanwhile by another process
