@@ -60,6 +60,7 @@ __all__ = [
     "BYTES_PER_POINT",
     "CLASSIFY",
     "CPU_CHUNK_POINTS",
+    "FIRST_PASS_SHARE",
     "SORT_GROUP_CHUNKS",
     "TwoPassBatch",
     "chunk_size_for",
@@ -246,46 +247,110 @@ def _concat(pieces: list[dict]) -> dict[str, np.ndarray]:
     return {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
 
 
-def _map_chunks(runner, points, bounds, chunk_size, protocol, numerics, dtype, extra=None):
+def _map_chunks(
+    runner, points, bounds, chunk_size, protocol, numerics, dtype, extra=None, on_batch=None
+):
     """The outputs of ``runner`` over the chunks ``bounds`` of ``points``, concatenated;
     with ``extra`` (a dict of NumPy arrays over the same points) each chunk's batch is
     ``(params, extra chunk)``. The chunks are handed out to the devices in the order
-    given; the result is in the order of the points."""
+    given; the result is in the order of the points. ``on_batch(k)``: chunk
+    ``bounds[k]`` is done."""
     batches = []
     for s, e in bounds:
         params = chunk_params(points, s, e, chunk_size, dtype)
         if extra is not None:
             params = (params, {k: _pad(v[s:e], chunk_size) for k, v in extra.items()})
         batches.append(params)
-    outs = runner.map(batches, protocol, numerics)
+    outs = runner.map(batches, protocol, numerics, on_batch=on_batch)
     by_start = sorted(zip(bounds, outs, strict=True), key=lambda x: x[0][0])
     return _concat([{k: v[: e - s] for k, v in o.items()} for (s, e), o in by_start])
 
 
-def _compute_group(fn, runners, points, bounds, chunk_size, protocol, numerics, dtype):
+#: Share of a point's work counted when its first pass of two is done (progress only):
+#: on the section the nominal solves take about 40 % of the time.
+FIRST_PASS_SHARE: float = 0.4
+
+
+class _GroupProgress:
+    """Reports a group's work to ``report(n)`` as its chunks finish, in points: a chunk
+    of ``m`` points of the first pass of two counts ``int(FIRST_PASS_SHARE * m)``, the
+    second pass the rest, so that the reports of a group add up to its points."""
+
+    def __init__(self, report, n_points: int):
+        self.report, self.n, self.sent = report, n_points, 0
+
+    def __call__(self, bounds, share: float, last_pass: bool):
+        if self.report is None:
+            return None
+        pending = [len(bounds)]
+
+        def on_batch(k):
+            pending[0] -= 1
+            s, e = bounds[k]
+            if last_pass and pending[0] == 0:
+                m = self.n - self.sent
+            else:
+                m = min(int(share * (e - s)), self.n - self.sent)
+            self.sent += m
+            if m:
+                self.report(m)
+
+        return on_batch
+
+
+def _compute_group(fn, runners, points, bounds, chunk_size, protocol, numerics, dtype, report=None):
     """The outputs of the chunks ``bounds`` (a list of ``(start, stop)``), one dict each.
 
     A single-pass ``fn`` computes each chunk; a :class:`TwoPassBatch` runs its first
     pass over the chunks, sorts all their points by ``order_by`` (a stable sort) and
     runs the second pass over the sorted points in chunks of ``chunk_size``, the most
     expensive chunk first (so that on several devices the last chunks to start are
-    the cheap ones).
+    the cheap ones). ``report(n)``: ``n`` more points' worth of work is done (the
+    calls of a group add up to its points; see ``FIRST_PASS_SHARE``).
     """
     index = np.concatenate([np.arange(s, e) for s, e in bounds])
     sub = {k: np.asarray(v)[index] for k, v in points.items()}
     n = len(index)
     local = list(iter_chunks(n, chunk_size))
+    progress = _GroupProgress(report, n)
     if not isinstance(fn, TwoPassBatch):
         (runner,) = runners
-        out = _map_chunks(runner, sub, local, chunk_size, protocol, numerics, dtype)
+        out = _map_chunks(
+            runner,
+            sub,
+            local,
+            chunk_size,
+            protocol,
+            numerics,
+            dtype,
+            on_batch=progress(local, 1.0, last_pass=True),
+        )
     else:
         first_runner, second_runner = runners
-        first = _map_chunks(first_runner, sub, local, chunk_size, protocol, numerics, dtype)
+        first = _map_chunks(
+            first_runner,
+            sub,
+            local,
+            chunk_size,
+            protocol,
+            numerics,
+            dtype,
+            on_batch=progress(local, FIRST_PASS_SHARE, last_pass=False),
+        )
         order = np.argsort(first[fn.order_by], kind="stable")
         sub = {k: v[order] for k, v in sub.items()}
         first = {k: v[order] for k, v in first.items()}
+        second_bounds = local[::-1]
         second = _map_chunks(
-            second_runner, sub, local[::-1], chunk_size, protocol, numerics, dtype, extra=first
+            second_runner,
+            sub,
+            second_bounds,
+            chunk_size,
+            protocol,
+            numerics,
+            dtype,
+            extra=first,
+            on_batch=progress(second_bounds, 1.0 - FIRST_PASS_SHARE, last_pass=True),
         )
         out = {}
         for k, v in second.items():
@@ -323,7 +388,9 @@ def run_chunks(
     - ``fn``: a batch function ``(params, protocol, numerics) -> outputs``, or a
       :class:`TwoPassBatch` (default :data:`CLASSIFY`), run over groups of
       ``SORT_GROUP_CHUNKS`` chunks per device.
-    - ``on_chunk(n, total)`` is called after each computed chunk; a
+    - ``on_chunk(n, total)`` is called as work finishes, ``n`` points' worth at a time
+      (per chunk of each pass, see ``FIRST_PASS_SHARE``; the calls add up to the
+      points computed, and a chunk read from the store counts whole); a
       :class:`~stickslip_jax._progress.Progress` also gets ``start`` and ``finish``.
     - ``store`` (a directory; needs ``grid``, the :class:`~stickslip_jax._grid.Grid` of
       ``points``): stream chunks to disk and resume from it.
@@ -339,8 +406,14 @@ def run_chunks(
     runners = tuple(batch_runner(f, devices) for f in fns)
     group_chunks = SORT_GROUP_CHUNKS * runners[0].n_devices
 
+    def report(m):
+        if on_chunk is not None:
+            on_chunk(m, n_points)
+
     def compute(bounds):
-        return _compute_group(fn, runners, points, bounds, chunk_size, protocol, numerics, dtype)
+        return _compute_group(
+            fn, runners, points, bounds, chunk_size, protocol, numerics, dtype, report=report
+        )
 
     if store is None:
         if process_index is not None or process_count is not None or wait is not None:
@@ -350,10 +423,8 @@ def run_chunks(
             )
         outputs = _Outputs(n_points)
         for group in _groups(list(iter_chunks(n_points, chunk_size)), group_chunks):
-            for (start, stop), piece in zip(group, compute(group), strict=True):
+            for (start, _), piece in zip(group, compute(group), strict=True):
                 outputs.put(start, piece, "chunk")
-                if on_chunk is not None:
-                    on_chunk(stop - start, n_points)
         if isinstance(on_chunk, Progress) and "status" in (outputs.arrays or {}):
             on_chunk.finish(f"{n_points} points: {format_counts(outputs.counts)}")
         assert outputs.arrays is not None
@@ -480,8 +551,6 @@ def _run_with_store(
             outputs.put(start, piece, f"chunk {i}")
             loaded.add(i)
             computed += 1
-            if on_chunk is not None:
-                on_chunk(stop - start, n_points)
             if sleep > 0:
                 time.sleep(sleep)
 

@@ -173,9 +173,10 @@ def classify_grid(
     ``memory_budget`` bytes, at most 128 on a CPU backend, where a vmapped adaptive
     solve wastes fewer lane-steps in smaller batches), ``progress`` prints points done,
     rate and ETA to stderr (rewritten in place on a terminal; in a log, a line at most
-    every 30 s) and at the end the number of points per status. The nominal solves of
-    up to 16 chunks run first, then their twin solves with the points sorted by the
-    nominal solve's step count (lanes of similar cost share a batch). The chunks are
+    every 30 s; a point counts 40 % done once its nominal solve is) and at the end the
+    number of points per status. The nominal solves of up to 16 chunks per device run
+    first, then their twin solves with the points sorted by the nominal solve's step
+    count (lanes of similar cost share a batch). The chunks are
     shared between all local JAX devices, each running whole on the first free one.
     A point's result does not depend on its chunk, the order or the devices (bit for
     bit, up to 256 points per chunk on a CPU).

@@ -50,7 +50,14 @@ class BatchRunner:
         self.devices = devices
         self.n_devices = len(devices)
 
-    def map(self, batches: Sequence[Any], protocol, numerics) -> list[Any]:
+    def map(
+        self,
+        batches: Sequence[Any],
+        protocol,
+        numerics,
+        *,
+        on_batch: Callable[[int], None] | None = None,
+    ) -> list[Any]:
         """``fn(batch, protocol, numerics)`` for every batch, as NumPy outputs in order.
 
         With several devices the batches are taken in order by the first free device
@@ -58,7 +65,8 @@ class BatchRunner:
         ``jax.device_put``. ``protocol`` and ``numerics`` are passed as they are (placing
         them would turn their Python-number leaves into traced arrays, a different
         compiled function). The workers run under the caller's ``jax_enable_x64`` and
-        ``jax_numpy_dtype_promotion`` (configuration contexts are per thread). An
+        ``jax_numpy_dtype_promotion`` (configuration contexts are per thread).
+        ``on_batch(i)`` is called in the calling thread as batch ``i`` finishes. An
         exception in any batch stops the others from starting and is raised here.
         """
         batches = list(batches)
@@ -66,9 +74,12 @@ class BatchRunner:
             return []
         if self.n_devices == 1:
             device = self.devices[0]
-            return [
-                _to_numpy(self.fn(jax.device_put(b, device), protocol, numerics)) for b in batches
-            ]
+            results = []
+            for i, b in enumerate(batches):
+                results.append(_to_numpy(self.fn(jax.device_put(b, device), protocol, numerics)))
+                if on_batch is not None:
+                    on_batch(i)
+            return results
         # Trace (and lower) a jitted function once here, so that the workers find the
         # trace cached and only compile (one executable per device) and run: two
         # threads calling a new function at once could both trace it. A no-op when
@@ -79,10 +90,8 @@ class BatchRunner:
         todo: queue.SimpleQueue = queue.SimpleQueue()
         for i, b in enumerate(batches):
             todo.put((i, b))
-        results: list[Any] = [None] * len(batches)
-        errors: list[BaseException] = []
+        done: queue.SimpleQueue = queue.SimpleQueue()
         stop = threading.Event()
-
         # JAX's configuration contexts are per thread: the workers run under the
         # caller's (``classify_grid`` computes under ``jax.enable_x64``).
         x64 = bool(jax.config.jax_enable_x64)
@@ -90,21 +99,18 @@ class BatchRunner:
 
         def work(device):
             with jax.enable_x64(x64), jax.numpy_dtype_promotion(promotion):
-                _work(device)
-
-        def _work(device):
-            while not stop.is_set():
-                try:
-                    i, b = todo.get_nowait()
-                except queue.Empty:
-                    return
-                try:
-                    out = self.fn(jax.device_put(b, device), protocol, numerics)
-                    results[i] = _to_numpy(out)
-                except BaseException as e:  # re-raised in the calling thread
-                    errors.append(e)
-                    stop.set()
-                    return
+                while not stop.is_set():
+                    try:
+                        i, b = todo.get_nowait()
+                    except queue.Empty:
+                        return
+                    try:
+                        out = _to_numpy(self.fn(jax.device_put(b, device), protocol, numerics))
+                    except BaseException as e:  # re-raised in the calling thread
+                        stop.set()
+                        done.put((i, None, e))
+                        return
+                    done.put((i, out, None))
 
         workers = [
             threading.Thread(target=work, args=(d,), name=f"stickslip_jax-{d}", daemon=True)
@@ -112,15 +118,24 @@ class BatchRunner:
         ]
         for w in workers:
             w.start()
+        results: list[Any] = [None] * len(batches)
+        received = 0
         try:
-            for w in workers:
-                while w.is_alive():
-                    w.join(_JOIN_POLL)
-        except BaseException:
-            stop.set()  # the running batches finish in the background; no new ones start
-            raise
-        if errors:
-            raise errors[0]
+            while received < len(batches):
+                try:
+                    i, out, error = done.get(timeout=_JOIN_POLL)
+                except queue.Empty:
+                    if not any(w.is_alive() for w in workers) and done.empty():
+                        raise RuntimeError("the device workers stopped early") from None
+                    continue
+                if error is not None:
+                    raise error
+                results[i] = out
+                received += 1
+                if on_batch is not None:
+                    on_batch(i)
+        finally:
+            stop.set()  # after an error or an interrupt no new batch starts
         return results
 
 

@@ -112,3 +112,37 @@ def test_other_solvers_agree(solver_name):
     # Default tolerances give amplitudes within ~2e-4 of the exact solution (README).
     np.testing.assert_allclose(ds.amplitude.values, ref.amplitude.values, rtol=5e-4)
     xr.testing.assert_equal(ds.stick_class, ref.stick_class)
+
+
+def test_progress_counts_both_passes(monkeypatch):
+    # Two passes report their chunks as they finish (the first pass a share of its
+    # points), and the reports add up to the points of the grid.
+    import stickslip_jax._classify as classify_module
+    from stickslip_jax._progress import Progress
+
+    bars = []
+
+    class Recorder(Progress):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.calls = []
+            bars.append(self)
+
+        def __call__(self, n, total=None):
+            self.calls.append(n)
+            super().__call__(n, total)
+
+    monkeypatch.setattr(classify_module, "Progress", Recorder)
+    ss.classify_grid(
+        v0=np.array([1.0, 1.5, 2.0]),
+        T01=np.array([10.0, 30.0]),
+        T02=19.62,
+        t_end=20.0,
+        t_transient=10.0,
+        chunk_size=5,
+    )
+    (bar,) = bars
+    assert sum(bar.calls) == 6
+    # Chunks of 5 and 1: the first pass counts int(0.4 * 5) = 2 points, the second the
+    # remaining 4 when its last chunk is done.
+    assert bar.calls == [2, 4]
