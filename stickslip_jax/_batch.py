@@ -7,21 +7,22 @@ function under ``eqx.filter_jit``; parameter values, protocol numbers and tolera
 are traced, so changing them never recompiles.
 
 ``classify_grid`` runs in two passes (:data:`CLASSIFY`), over groups of up to
-``SORT_GROUP_CHUNKS`` chunks per local device: first :func:`~stickslip_jax._indicators.nominal_pass`
-chunk by chunk, then :func:`~stickslip_jax._indicators.twin_pass` over the same points
-**sorted by the nominal solve's step count**. A vmapped adaptive solve steps every lane
-until the slowest one finishes, and the twin solve's step count follows the nominal
-one's (correlation 0.98 on the paper's section), so sorted chunks waste fewer
-lane-steps: lane utilisation of the twin pass 0.70 -> 0.80 on the section, the whole
-section 1.14x faster (benchmarks/RESULTS.md). A point's result does not depend on its
-chunk (see ``CPU_CHUNK_POINTS``), so the order changes no result, bit for bit.
+``SORT_GROUP_CHUNKS`` chunks per local device: first
+:func:`~stickslip_jax._indicators.nominal_pass` chunk by chunk, then
+:func:`~stickslip_jax._indicators.twin_pass` over the same points **sorted by the
+nominal solve's step count**. A vmapped adaptive solve steps every lane until the
+slowest one finishes, and the twin solve's step count follows the nominal one's
+(correlation 0.98 on the paper's section), so sorted chunks waste fewer lane-steps:
+lane utilisation of the twin pass 0.75 -> 0.83 on the section (benchmarks/RESULTS.md,
+section A). A point's result does not depend on its chunk (see ``CPU_CHUNK_POINTS``),
+so the order changes no result, bit for bit.
 
 With more than one local JAX device, the chunks of a group are shared between all of
 them, each chunk computed whole on the first free device (see
 :mod:`stickslip_jax._sharding`).
 
-With a store (see :mod:`stickslip_jax._store`), each finished chunk is written to disk
-as it completes, chunks already in the store are read instead of computed, and in a
+With a store (see :mod:`stickslip_jax._store`), each chunk is written to disk as soon
+as its group is done, chunks already in the store are read instead of computed, and in a
 multi-process sweep each process computes only the chunks it owns
 (``index % process_count == process_index``) and then waits for the others.
 
@@ -79,14 +80,15 @@ logger = logging.getLogger("stickslip_jax")
 #: Tsit5 solver; used to turn a memory budget into a chunk size.
 BYTES_PER_POINT: int = 16 * 1024
 
-#: Default cap on the points of one chunk, per local device, on CPU backends. A vmapped
-#: adaptive solve steps every lane until the slowest one finishes, so smaller chunks
-#: waste fewer lane-steps, down to where the fixed cost of a loop iteration dominates:
-#: on the paper's section (2040 points, 2 cores as 2 XLA CPU devices) chunks of 128 per
-#: device take 4.4 s against 5.2 s for 256 per device, and 64 per device is no faster
-#: (benchmarks/RESULTS.md, section 0). Up to 256 points per device a point's result is
-#: bit for bit independent of its chunk (see ``_solve._q_norm`` for larger ones).
-#: Accelerators want large batches, so there only the memory budget limits a chunk.
+#: Default cap on the points of one chunk on CPU backends (a chunk runs whole on one
+#: device). A vmapped adaptive solve steps every lane until the slowest one finishes,
+#: so smaller chunks waste fewer lane-steps, down to where the fixed cost of a loop
+#: iteration dominates: on the paper's section (2040 points, 2 cores as 2 XLA CPU
+#: devices, two passes, chunk queue) chunks of 64 / 96 / 128 / 192 points took 4.32 /
+#: 4.24 / 3.99 / 4.13 s (benchmarks/RESULTS.md, caveats; section 0 for the earlier
+#: scheduling). Up to 256 points a point's result is bit for bit independent of its
+#: chunk (see ``_solve._q_norm`` for larger ones). Accelerators want large batches, so
+#: there only the memory budget limits a chunk.
 CPU_CHUNK_POINTS: int = 128
 
 #: Chunks per local device of a group: the chunks of a group are computed together,

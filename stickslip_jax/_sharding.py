@@ -10,7 +10,8 @@ on the paper's section with two XLA CPU devices the queue is 1.08x faster than t
 (benchmarks/RESULTS.md). Every chunk is computed exactly as on one device, so the
 results are identical, bit for bit.
 
-Multi-host: each process uses its own ``jax.local_devices()`` only; the sweep itself is
+Inside ``jax.default_device(d)`` only ``d`` is used. Multi-host: each process uses its
+own ``jax.local_devices()`` only; the sweep itself is
 split between processes by chunk ownership in the store (see ``stickslip_jax._store``),
 so no cross-host communication is needed.
 """
@@ -26,7 +27,7 @@ from typing import Any
 import jax
 import numpy as np
 
-__all__ = ["BatchRunner", "batch_runner"]
+__all__ = ["BatchRunner", "batch_runner", "default_devices"]
 
 #: Seconds between two looks of the calling thread at its workers (so that a
 #: KeyboardInterrupt is seen while the devices compute).
@@ -144,9 +145,20 @@ def _cached_runner(fn: Callable, devices: tuple[jax.Device, ...]) -> BatchRunner
     return BatchRunner(fn, devices)
 
 
+def default_devices() -> tuple[jax.Device, ...]:
+    """The devices a sweep uses by default: ``jax.local_devices()``, or, inside
+    ``jax.default_device(d)``, only ``d`` (a platform name: its local devices)."""
+    chosen = jax.config.jax_default_device
+    if chosen is None:
+        return tuple(jax.local_devices())
+    if isinstance(chosen, str):
+        return tuple(jax.local_devices(backend=chosen))
+    return (chosen,)
+
+
 def batch_runner(fn: Callable, devices: Sequence[jax.Device] | None = None) -> BatchRunner:
-    """``fn`` over ``devices`` (default: ``jax.local_devices()``), cached per pair."""
-    devs = tuple(jax.local_devices() if devices is None else devices)
+    """``fn`` over ``devices`` (default: :func:`default_devices`), cached per pair."""
+    devs = default_devices() if devices is None else tuple(devices)
     if not devs:
         raise ValueError("`devices` must name at least one JAX device.")
     return _cached_runner(fn, devs)

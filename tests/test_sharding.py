@@ -47,6 +47,9 @@ SCRIPT = textwrap.dedent(
     devices = jax.local_devices()
     assert len(devices) == 2, devices
     assert batch_runner(classify_batch).n_devices == 2
+    # Inside jax.default_device only that device is used.
+    with jax.default_device(devices[1]):
+        assert batch_runner(classify_batch).devices == (devices[1],)
 
     # The queue: outputs in the order of the batches, whichever device ran them; an
     # error in one batch is raised in the caller; the workers compute under the
