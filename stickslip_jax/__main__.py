@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         "--cpu-devices",
         type=int,
         default=_available_cores(),
-        help="JAX CPU devices to shard the sweep over, one per core "
+        help="JAX CPU devices to share the sweep between, one per core "
         "(default: the cores available, here %(default)s; 1: one device)",
     )
     parser.add_argument("--no-progress", action="store_true", help="do not show progress")

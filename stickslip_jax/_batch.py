@@ -55,7 +55,7 @@ from ._indicators import (
 )
 from ._model import PARAMETER_NAMES, Params
 from ._progress import Progress, format_counts
-from ._sharding import batch_runner
+from ._sharding import batch_runner, default_devices
 
 __all__ = [
     "BYTES_PER_POINT",
@@ -95,10 +95,9 @@ CPU_CHUNK_POINTS: int = 128
 #: each pass shared between the devices, and the points of a two-pass sweep
 #: (:class:`TwoPassBatch`) are sorted over the whole group for its second pass. More
 #: chunks sort better and leave the devices idle less often (every pass of a group
-#: ends when its last chunk does); the group's chunks are stored (and counted by the
-#: progress bar) only once its second pass is done, so a killed sweep loses at most one
-#: group. The section (2040 points, 16 chunks of 128) is one group; on 2 cores a group
-#: of 32 chunks takes about 8 s.
+#: ends when its last chunk does); the group's chunks are stored only once its second
+#: pass is done, so a killed sweep loses at most one group. The section (2040 points,
+#: 16 chunks of 128) is one group; on 2 cores a group of 32 chunks takes about 8 s.
 SORT_GROUP_CHUNKS: int = 16
 
 #: Environment variable of the test hook (see the module docstring).
@@ -115,10 +114,13 @@ def chunk_size_for(
     bytes_per_point: int = BYTES_PER_POINT,
     max_points: int | None = None,
 ) -> int:
-    """Points per chunk: ``chunk_size`` when given, else what fits ``memory_budget``.
+    """Points per chunk: ``chunk_size`` when given, else what fits ``memory_budget``
+    (bytes per device: each device computes one chunk at a time).
 
-    ``max_points`` caps the default (``None``: :func:`default_max_chunk_points`); it does
-    not apply to an explicit ``chunk_size``.
+    ``max_points`` caps the default (``None``: :func:`default_max_chunk_points`), and so
+    does an equal share of the points between the devices
+    (:func:`~stickslip_jax._sharding.default_devices`), so that a small grid still
+    keeps every device busy; neither applies to an explicit ``chunk_size``.
     """
     if chunk_size is not None:
         if not (
@@ -134,7 +136,8 @@ def chunk_size_for(
         )
     fit = max(1, int(memory_budget // bytes_per_point))
     cap = default_max_chunk_points() if max_points is None else max_points
-    return int(min(fit, n_points, cap))
+    share = -(-n_points // len(default_devices()))
+    return int(min(fit, n_points, cap, share))
 
 
 def default_max_chunk_points() -> int:
@@ -268,8 +271,9 @@ def _map_chunks(
     return _concat([{k: v[: e - s] for k, v in o.items()} for (s, e), o in by_start])
 
 
-#: Share of a point's work counted when its first pass of two is done (progress only):
-#: on the section the nominal solves take about 40 % of the time.
+#: Share of a point's work counted when its first pass of two is done (progress only).
+#: An estimate: on the section a nominal solve takes 2669 steps of one copy, a twin
+#: solve 3249 steps of two.
 FIRST_PASS_SHARE: float = 0.4
 
 
@@ -400,8 +404,9 @@ def run_chunks(
       ``i % process_count == process_index`` (default: ``jax.process_index()`` /
       ``jax.process_count()``), then waits up to ``wait`` seconds (``None``: until
       they are there) for the other chunks.
-    - ``devices``: the devices the chunks are shared between (default all local ones;
-      see :mod:`stickslip_jax._sharding`).
+    - ``devices``: the devices the chunks are shared between (default
+      :func:`~stickslip_jax._sharding.default_devices`: all local ones, or the one of
+      ``jax.default_device``).
     """
     n_points = len(points[PARAMETER_NAMES[0]])
     fns = (fn.first, fn.second) if isinstance(fn, TwoPassBatch) else (fn,)

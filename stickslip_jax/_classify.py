@@ -170,8 +170,9 @@ def classify_grid(
     runs under ``jax.enable_x64`` accordingly).
 
     **Execution:** ``chunk_size`` points per vmapped batch (default: as many as fit
-    ``memory_budget`` bytes, at most 128 on a CPU backend, where a vmapped adaptive
-    solve wastes fewer lane-steps in smaller batches), ``progress`` prints points done,
+    ``memory_budget`` bytes per device, at most 128 on a CPU backend, where a vmapped
+    adaptive solve wastes fewer lane-steps in smaller batches, and at most an equal
+    share of the points per device), ``progress prints points done,
     rate and ETA to stderr (rewritten in place on a terminal; in a log, a line at most
     every 30 s; a point counts 40 % done once its nominal solve is) and at the end the
     number of points per status. The nominal solves of up to 16 chunks per device run

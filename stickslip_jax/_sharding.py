@@ -5,16 +5,15 @@ calls the function chunk by chunk. With several, one worker thread per device ta
 next chunk as soon as its device is free and runs the whole chunk there (JAX releases
 the GIL while a computation runs, so the devices compute at the same time). A device
 whose chunk finishes early starts the next one instead of waiting for the slowest device
-of the chunk, as it would if the chunk were split across the devices (``shard_map``):
-on the paper's section with two XLA CPU devices the queue is 1.08x faster than the split
-(benchmarks/RESULTS.md). Every chunk is computed exactly as on one device, so the
-results are identical, bit for bit.
+of the chunk, as it would if the chunk were split across the devices (``shard_map``, the
+library before): on the paper's section with two XLA CPU devices the queue alone is
+1.10x faster than the split (benchmarks/RESULTS.md, section A). Every chunk is computed
+exactly as on one device, so the results are identical, bit for bit.
 
 Inside ``jax.default_device(d)`` only ``d`` is used. Multi-host: each process uses its
-own ``jax.local_devices()`` only; the sweep itself is
-split between processes by chunk ownership in the store (see ``stickslip_jax._store``),
-so no cross-host communication is needed.
-"""
+own ``jax.local_devices()`` only; the sweep itself is split between processes by chunk
+ownership in the store (see ``stickslip_jax._store``), so no cross-host communication
+is needed."""
 
 from __future__ import annotations
 

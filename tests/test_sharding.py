@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import stickslip_jax as ss
-from stickslip_jax._batch import classify_batch
+from stickslip_jax._batch import chunk_size_for, classify_batch
 from stickslip_jax._sharding import batch_runner
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,6 +50,10 @@ SCRIPT = textwrap.dedent(
     # Inside jax.default_device only that device is used.
     with jax.default_device(devices[1]):
         assert batch_runner(classify_batch).devices == (devices[1],)
+    # Default chunks: at most an equal share of the points per device.
+    assert chunk_size_for(10, None, 2**30) == 5
+    assert chunk_size_for(1000, None, 2**30) == 128
+    assert chunk_size_for(10, 7, 2**30) == 7
 
     # The queue: outputs in the order of the batches, whichever device ran them; an
     # error in one batch is raised in the caller; the workers compute under the
@@ -120,6 +124,7 @@ def test_two_devices_give_the_results_of_one(tmp_path):
 
     # This process has one device.
     assert batch_runner(classify_batch).n_devices == 1
+    assert chunk_size_for(10, None, 2**30) == 10
     ds = ss.classify_grid(**KW)
     for name in ds.data_vars:
         want = ds[name].values.ravel()
