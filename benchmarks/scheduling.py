@@ -30,6 +30,7 @@ import time
 
 import _common as C
 import numpy as np
+from section import Engine
 
 
 def _split_runner(fn, devices):
@@ -72,35 +73,15 @@ def main(argv=None) -> int:
     import jax.numpy as jnp
 
     from stickslip_jax import _batch
-    from stickslip_jax._classify import grid_values
-    from stickslip_jax._grid import make_grid
-    from stickslip_jax._model import DEFAULT_Y0
-    from stickslip_jax._options import DEFAULT_MAX_STEPS, make_numerics, make_protocol
 
     jax.config.update("jax_enable_x64", True)
     dt = np.dtype("float64")
     devices = jax.local_devices()
     nd = len(devices)
-    grid = make_grid(grid_values(None, None, None))
-    pts, n = grid.points, grid.size
-    protocol = make_protocol(
-        y0=DEFAULT_Y0,
-        t_end=120.0,
-        t_transient=60.0,
-        alpha=1 / 3,
-        delta=0.1,
-        perturbation=0.005,
-        dtype=dt,
-    )
-    numerics = make_numerics(
-        solver=None,
-        rtol=None,
-        atol=None,
-        max_steps=DEFAULT_MAX_STEPS,
-        regularisation=None,
-        escape_radius=1e6,
-        dtype=dt,
-    )
+    # The section, protocol and numerics exactly as section.py builds them.
+    eng = Engine(quick=False)
+    pts, n = eng.grid.points, eng.grid.size
+    protocol, numerics = eng.protocol, eng.numerics
     info = C.machine_info(
         benchmark="scheduling", grid=f"section ({n} points)", devices=nd, chunk=args.chunk
     )

@@ -288,12 +288,13 @@ class _GroupProgress:
     def __call__(self, bounds, share: float, last_pass: bool):
         if self.report is None:
             return None
-        pending = [len(bounds)]
+        pending = len(bounds)
 
         def on_batch(k):
-            pending[0] -= 1
+            nonlocal pending
+            pending -= 1
             s, e = bounds[k]
-            if last_pass and pending[0] == 0:
+            if last_pass and pending == 0:
                 m = self.n - self.sent
             else:
                 m = min(int(share * (e - s)), self.n - self.sent)
@@ -319,44 +320,25 @@ def _compute_group(fn, runners, points, bounds, chunk_size, protocol, numerics, 
     n = len(index)
     local = list(iter_chunks(n, chunk_size))
     progress = _GroupProgress(report, n)
+
+    def run(runner, pts, chunks, share, last_pass, extra=None):
+        on_batch = progress(chunks, share, last_pass=last_pass)
+        return _map_chunks(
+            runner, pts, chunks, chunk_size, protocol, numerics, dtype, extra, on_batch
+        )
+
     if not isinstance(fn, TwoPassBatch):
         (runner,) = runners
-        out = _map_chunks(
-            runner,
-            sub,
-            local,
-            chunk_size,
-            protocol,
-            numerics,
-            dtype,
-            on_batch=progress(local, 1.0, last_pass=True),
-        )
+        out = run(runner, sub, local, 1.0, last_pass=True)
     else:
         first_runner, second_runner = runners
-        first = _map_chunks(
-            first_runner,
-            sub,
-            local,
-            chunk_size,
-            protocol,
-            numerics,
-            dtype,
-            on_batch=progress(local, FIRST_PASS_SHARE, last_pass=False),
-        )
+        first = run(first_runner, sub, local, FIRST_PASS_SHARE, last_pass=False)
         order = np.argsort(first[fn.order_by], kind="stable")
         sub = {k: v[order] for k, v in sub.items()}
         first = {k: v[order] for k, v in first.items()}
-        second_bounds = local[::-1]
-        second = _map_chunks(
-            second_runner,
-            sub,
-            second_bounds,
-            chunk_size,
-            protocol,
-            numerics,
-            dtype,
-            extra=first,
-            on_batch=progress(second_bounds, 1.0 - FIRST_PASS_SHARE, last_pass=True),
+        # The most expensive chunk first.
+        second = run(
+            second_runner, sub, local[::-1], 1.0 - FIRST_PASS_SHARE, last_pass=True, extra=first
         )
         out = {}
         for k, v in second.items():
