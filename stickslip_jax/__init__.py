@@ -1,54 +1,62 @@
-"""stickslip_jax: batch simulation and chaos / stick-slip classification of two
-friction-coupled oscillators on a moving belt, in JAX and diffrax.
+"""stickslip_jax: batch simulation and chaos / stick-slip classification of belt-driven
+friction oscillators, in JAX and diffrax.
 
 Reproduces and extends Awrejcewicz, Dzyubak & Grebogi, *Estimation of chaotic and
 regular (stick-slip and slip-slip) oscillations exhibited by coupled oscillators with dry
-friction*, Nonlinear Dynamics 42 (2005).
+friction*, Nonlinear Dynamics 42 (2005), for the paper's two masses (the default) and any
+other system of :mod:`stickslip_jax.models`.
 """
 
 import importlib.metadata
 
-from ._agreement import (
+from . import models as models
+from .api import (
+    AMPLITUDE_STATUS_MEANINGS as AMPLITUDE_STATUS_MEANINGS,
+    PAPER_SECTION_T01 as PAPER_SECTION_T01,
+    PAPER_SECTION_T02 as PAPER_SECTION_T02,
     Agreement as Agreement,
+    Execution as Execution,
+    amplitudes as amplitudes,
+    classify_grid as classify_grid,
     indicator_agreement as indicator_agreement,
+    paper_axis as paper_axis,
+    sensitivity_map as sensitivity_map,
+    simulate as simulate,
 )
-from ._chaos import (
+from .indicators import (
     INDICATOR_NAMES as INDICATOR_NAMES,
+    STICK_CLASS_MEANINGS as STICK_CLASS_MEANINGS,
+    AbstractIndicator as AbstractIndicator,
     LyapunovExponent as LyapunovExponent,
     OrbitTest as OrbitTest,
+    PointContext as PointContext,
     TwinTest as TwinTest,
+    Variable as Variable,
     ZeroOneTest as ZeroOneTest,
     lyapunov_exponent as lyapunov_exponent,
     zero_one_test as zero_one_test,
 )
-from ._classify import (
-    PAPER_SECTION_T01 as PAPER_SECTION_T01,
-    PAPER_SECTION_T02 as PAPER_SECTION_T02,
-    classify_grid as classify_grid,
-    paper_axis as paper_axis,
-)
-from ._gradients import (
-    amplitudes as amplitudes,
-    sensitivity_map as sensitivity_map,
-)
-from ._indicators import (
-    STATUS_MEANINGS as STATUS_MEANINGS,
-    STICK_CLASS_MEANINGS as STICK_CLASS_MEANINGS,
-)
-from ._model import (
-    DEFAULT_PARAMETERS as DEFAULT_PARAMETERS,
-    DEFAULT_Y0 as DEFAULT_Y0,
-    PARAMETER_NAMES as PARAMETER_NAMES,
-    Params as Params,
-    Regularisation as Regularisation,
-)
-from ._simulate import simulate as simulate
-from ._store import (
+from .io import (
     StoreError as StoreError,
     StoreIncompleteError as StoreIncompleteError,
     StoreStatus as StoreStatus,
     combine_store as combine_store,
     store_status as store_status,
 )
+from .models import parameter_values as _parameter_values
+from .numerics import (
+    STATUS_MEANINGS as STATUS_MEANINGS,
+    Numerics as Numerics,
+    Protocol as Protocol,
+    Regularisation as Regularisation,
+)
+
+#: The paper's parameters and their defaults (``models.TwoMassBelt()``: section 5 of the
+#: paper, ``v0, T01, T02`` at Figure 9's regular point).
+DEFAULT_PARAMETERS: dict[str, float] = _parameter_values(models.TwoMassBelt())
+#: Names of the paper's parameters, in their order.
+PARAMETER_NAMES: tuple[str, ...] = tuple(DEFAULT_PARAMETERS)
+#: The paper's initial state ``(x1, x1', x2, x2')``.
+DEFAULT_Y0: tuple[float, ...] = models.TwoMassBelt().initial_state()
 
 __version__ = importlib.metadata.version("stickslip_jax")

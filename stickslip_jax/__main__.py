@@ -4,7 +4,9 @@
 computes the paper's section ``T02 = 19.62`` over ``v0 = 0.1 .. 4.0`` (step 0.1) x
 ``T01 = 0 .. 50`` (step 1), shows progress, writes a netCDF file and a PNG map (chaos
 and stick class per oscillator) and prints a short summary. ``--section T01=29.43``
-gives the paper's other section, over ``v0`` x ``T02``.
+gives the paper's other section, over ``v0`` x ``T02``; ``--model single_mass`` and
+``--model chain`` the other built-in systems, ``--grid NAME=RANGE`` and
+``--set NAME=VALUE`` any parameter.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["init_cpu_devices", "main", "parse_range", "summary"]
+__all__ = ["MODELS", "init_cpu_devices", "main", "parse_range", "summary"]
 
 _DEVICE_COUNT_FLAG = "--xla_force_host_platform_device_count"
 
@@ -81,63 +83,123 @@ def _section(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"bad section value in {text!r}") from None
 
 
+def _assignment(text: str) -> tuple[str, np.ndarray]:
+    name, _, value = text.partition("=")
+    if not name or not value:
+        raise argparse.ArgumentTypeError(f"expected NAME=RANGE, got {text!r}")
+    return name, parse_range(value)
+
+
+#: The built-in models of ``--model`` and their default grids (two axes each).
+MODELS = ("two_mass", "single_mass", "chain")
+
+
+def _model(name: str, blocks: int):
+    from .models import InverseVelocity, SingleMassBelt, SpringBlockChain, TwoMassBelt
+
+    if name == "two_mass":
+        return TwoMassBelt()
+    if name == "single_mass":
+        return SingleMassBelt()
+    return SpringBlockChain(blocks, friction=InverseVelocity(static=1.0, delta=3.0))
+
+
+def _default_grid(name: str) -> dict[str, np.ndarray]:
+    if name == "single_mass":  # Coulomb(static=1): v0 x kinetic level
+        return {"v0": parse_range("0.1:2.0:0.1"), "kinetic": parse_range("0.1:1.0:0.1")}
+    return {"v0": parse_range("0.1:2.0:0.1"), "delta": parse_range("0.5:5.0:0.5")}
+
+
 def summary(ds) -> str:
-    """A short text summary of a classification Dataset."""
-    from ._indicators import STATUS_MEANINGS, STICK_CLASS_MEANINGS
+    """A short text summary of a classification Dataset (any number of oscillators)."""
+    from .indicators import STICK_CLASS_MEANINGS
+    from .numerics import STATUS_MEANINGS
 
     ok = ds.status == 0
     n = int(ds.status.size)
-    n_ok = int(ok.sum())
-    lines = [f"points: {n} ({n_ok} ok)"]
-    for name, code in zip(STATUS_MEANINGS, range(len(STATUS_MEANINGS)), strict=True):
+    lines = [f"points: {n} ({int(ok.sum())} ok)"]
+    for code, name in enumerate(STATUS_MEANINGS):
         count = int((ds.status == code).sum())
         if code and count:
             lines.append(f"  status {name}: {count}")
-    c1 = (ds.chaotic.sel(oscillator=1) == 1) & ok
-    c2 = (ds.chaotic.sel(oscillator=2) == 1) & ok
-    lines.append(
-        f"chaotic: oscillator 1 {int(c1.sum())}, oscillator 2 {int(c2.sum())}, "
-        f"both (hyper-chaotic) {int((c1 & c2).sum())}, only 1 {int((c1 & ~c2).sum())}, "
-        f"only 2 {int((~c1 & c2).sum())}"
-    )
-    for osc in (1, 2):
+    oscillators = [int(o) for o in ds.oscillator.values]
+    if "chaotic" in ds:
+        chaotic = (ds.chaotic == 1) & ok
+        per = ", ".join(
+            f"oscillator {o} {int(chaotic.sel(oscillator=o).sum())}" for o in oscillators
+        )
+        n_chaotic = chaotic.sum("oscillator")
+        line = f"chaotic: {per}"
+        if len(oscillators) == 2:
+            c1, c2 = chaotic.sel(oscillator=1), chaotic.sel(oscillator=2)
+            line += (
+                f", both (hyper-chaotic) {int((c1 & c2).sum())}, only 1 "
+                f"{int((c1 & ~c2).sum())}, only 2 {int((~c1 & c2).sum())}"
+            )
+        elif len(oscillators) > 2:
+            line += f", at least two (hyper-chaotic) {int((n_chaotic >= 2).sum())}"
+        lines.append(line)
+    for osc in oscillators:
         cls = ds.stick_class.sel(oscillator=osc).where(ok)
         counts = ", ".join(
             f"{m} {int((cls == k).sum())}" for k, m in enumerate(STICK_CLASS_MEANINGS)
         )
         brief = int(((ds.brief_stick.sel(oscillator=osc) == 1) & ok).sum())
         lines.append(f"stick classes, oscillator {osc}: {counts}; condition (5) holds at {brief}")
-    chaotic_any = (c1 | c2).sum()
-    if int(chaotic_any):
-        stick_slip = (
-            (c1 | c2)
-            & ((ds.stick_class.sel(oscillator=1) > 0) | (ds.stick_class.sel(oscillator=2) > 0))
-        ).sum()
-        lines.append(
-            f"chaotic points with stick-slip: {int(stick_slip)} of {int(chaotic_any)} "
-            f"({100 * float(stick_slip) / float(chaotic_any):.0f}%)"
-        )
+    if "chaotic" in ds:
+        chaotic_any = chaotic.any("oscillator")
+        if int(chaotic_any.sum()):
+            stick_slip = (chaotic_any & (ds.stick_class > 0).any("oscillator")).sum()
+            lines.append(
+                f"chaotic points with stick-slip: {int(stick_slip)} of {int(chaotic_any.sum())} "
+                f"({100 * float(stick_slip) / float(chaotic_any.sum()):.0f}%)"
+            )
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m stickslip_jax",
-        description="Classify chaotic/regular and stick-slip/slip-slip motion over a section "
-        "of (v0, T01, T02) (Awrejcewicz, Dzyubak & Grebogi 2005).",
+        description="Classify chaotic/regular and stick-slip/slip-slip motion over a grid of "
+        "parameters (Awrejcewicz, Dzyubak & Grebogi 2005); by default the paper's section "
+        "T02 = 19.62 over v0 x T01.",
     )
+    parser.add_argument(
+        "--model",
+        choices=MODELS,
+        default="two_mass",
+        help="the system: the paper's two masses (default), a single mass with Coulomb "
+        "friction, or a spring-block chain (--blocks) with velocity-weakening friction",
+    )
+    parser.add_argument("--blocks", type=int, default=5, help="blocks of --model chain")
     parser.add_argument(
         "--section",
         type=_section,
         default=("T02", 19.62),
-        help="the fixed friction force: T02=19.62 (default, sweeps v0 x T01) or "
+        help="two_mass: the fixed friction force, T02=19.62 (default, sweeps v0 x T01) or "
         "T01=29.43 (sweeps v0 x T02)",
     )
     parser.add_argument(
-        "--v0", type=parse_range, default=None, help="v0 grid (default 0.1:4.0:0.1)"
+        "--v0", type=parse_range, default=None, help="two_mass: v0 grid (default 0.1:4.0:0.1)"
     )
     parser.add_argument(
-        "--T0", type=parse_range, default=None, help="grid of the swept T0 (default 0:50:1)"
+        "--T0", type=parse_range, default=None, help="two_mass: grid of the swept T0 (0:50:1)"
+    )
+    parser.add_argument(
+        "--grid",
+        type=_assignment,
+        action="append",
+        default=[],
+        metavar="NAME=RANGE",
+        help="a grid axis of any parameter (repeatable); replaces the model's default grid",
+    )
+    parser.add_argument(
+        "--set",
+        type=_assignment,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a fixed parameter value (repeatable)",
     )
     parser.add_argument(
         "--output", type=Path, default=Path("stickslip_output"), help="output directory"
@@ -158,24 +220,54 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.cpu_devices < 1:
         parser.error(f"--cpu-devices must be at least 1, got {args.cpu_devices}")
+    if args.blocks < 1:
+        parser.error(f"--blocks must be at least 1, got {args.blocks}")
+    if args.model != "two_mass" and (args.v0 is not None or args.T0 is not None):
+        parser.error("--v0 and --T0 belong to --model two_mass; use --grid NAME=RANGE")
+    for name, values in args.set:
+        if values.size != 1:
+            parser.error(f"--set {name}= takes one value, got {values.tolist()}")
     devices = init_cpu_devices(args.cpu_devices)
 
     import stickslip_jax as ss
 
-    fixed, value = args.section
-    swept = "T01" if fixed == "T02" else "T02"
-    v0 = ss.paper_axis("v0") if args.v0 is None else args.v0
-    t0 = ss.paper_axis(swept) if args.T0 is None else args.T0
-    grid = {"v0": v0, swept: t0, fixed: value}
+    system = _model(args.model, args.blocks)
+    fixed: dict[str, float] = {name: float(values[0]) for name, values in args.set}
+    if args.grid:
+        grid = dict(args.grid)
+        stem = f"{args.model}_" + "_".join(grid)
+        title = f"{args.model} over " + " x ".join(grid)
+    elif args.model == "two_mass":
+        name, value = args.section
+        swept = "T01" if name == "T02" else "T02"
+        v0 = ss.paper_axis("v0") if args.v0 is None else args.v0
+        t0 = ss.paper_axis(swept) if args.T0 is None else args.T0
+        grid = {"v0": v0, swept: t0}
+        fixed.setdefault(name, value)
+        stem = f"section_{name}_{value:g}"
+        title = f"section {name} = {value}"
+    else:
+        grid = _default_grid(args.model)
+        stem = f"{args.model}_" + "_".join(grid)
+        title = f"{args.model} over " + " x ".join(grid)
+    unknown = [k for k in (*grid, *fixed) if k not in system.parameters()]
+    if unknown:
+        parser.error(
+            f"unknown parameter(s) {unknown} of --model {args.model}; its parameters are "
+            f"{', '.join(system.parameters())}"
+        )
+    axes = ", ".join(f"{k} {v[0]:g}..{v[-1]:g} ({len(v)})" for k, v in grid.items())
+    n_points = int(np.prod([len(v) for v in grid.values()]))
     print(
-        f"stickslip_jax {ss.__version__}: section {fixed} = {value}, "
-        f"v0 {v0[0]}..{v0[-1]} ({len(v0)}) x {swept} {t0[0]}..{t0[-1]} ({len(t0)}) "
-        f"= {len(v0) * len(t0)} points on {devices} device(s)",
+        f"stickslip_jax {ss.__version__}: {title}, {axes} = {n_points} points on "
+        f"{devices} device(s)",
         flush=True,
     )
     start = time.perf_counter()
     ds = ss.classify_grid(
+        system,
         **grid,
+        **fixed,
         dtype=args.dtype,
         rtol=args.rtol,
         atol=args.atol,
@@ -184,7 +276,6 @@ def main(argv: list[str] | None = None) -> int:
     )
     elapsed = time.perf_counter() - start
     args.output.mkdir(parents=True, exist_ok=True)
-    stem = f"section_{fixed}_{value:g}"
     nc = args.output / f"{stem}.nc"
     ds.to_netcdf(nc)
     print(f"wrote {nc}")
@@ -194,7 +285,8 @@ def main(argv: list[str] | None = None) -> int:
         matplotlib.use("Agg")
         from .plotting import plot_classification
 
-        result = plot_classification(ds, x="v0", y=swept)
+        names = list(grid)
+        result = plot_classification(ds, x=names[0], y=names[1] if len(names) > 1 else None)
         png = args.output / f"{stem}.png"
         result.fig.savefig(png, dpi=110, bbox_inches="tight")
         print(f"wrote {png}")

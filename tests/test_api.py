@@ -192,12 +192,12 @@ def test_main_job_small(tmp_path, capsys):
     [
         ({"m1": 0.0}, "m1"),
         ({"m2": -1.0}, "m2"),
-        ({"k1": 0.0}, "k1"),
+        ({"k1": -1.0}, "k1"),
         ({"k2": np.array([1.0, -2.0])}, "k2"),
         ({"vstar1": 0.0}, "vstar1"),
         ({"T01": -1.0}, "T01"),
         ({"T02": np.nan}, "T02"),
-        ({"v0": -0.5}, "v0"),
+        ({"v0": "fast"}, "v0"),
         ({"v0": np.array([1.0, np.inf])}, "v0"),
         ({"v0": np.array([])}, "v0"),
         ({"v0": np.ones((2, 2))}, "v0"),
@@ -227,6 +227,57 @@ def test_bad_input_names_the_argument(kwargs, name):
     args = {"v0": 2.5, "T01": 30.0, "T02": 19.62, **kwargs}
     with pytest.raises(ValueError, match=name):
         ss.classify_grid(**args)
+
+
+def test_physical_boundary_values_are_allowed():
+    """Zero springs, zero friction and a belt moving either way are physical systems."""
+    ds = ss.classify_grid(
+        v0=np.array([-1.0, 0.0, 1.0]), T01=0.0, T02=19.62, k1=0.0, t_end=20.0, t_transient=10.0
+    )
+    assert (ds.status == 0).all()
+    # v0 = 0: mass 2 never slips once stuck; v0 -> -v0 mirrors the motion (odd law).
+    mirror = ss.classify_grid(
+        v0=np.array([1.0, -1.0]), T01=30.0, T02=19.62, k2=0.0, y0=(0.0, 0.0, 0.0, 0.0),
+        t_end=20.0, t_transient=10.0,
+    )  # fmt: skip
+    np.testing.assert_allclose(
+        mirror.amplitude.sel(v0=1.0).values, mirror.amplitude.sel(v0=-1.0).values, rtol=1e-9
+    )
+
+
+def test_option_objects_and_keywords():
+    from stickslip_jax import models
+
+    proto = ss.Protocol(t_end=20.0, t_transient=10.0)
+    a = ss.classify_grid(v0=np.array([1.0, 2.5]), protocol=proto, chunk_size=CHUNK)
+    b = ss.classify_grid(v0=np.array([1.0, 2.5]), t_end=20.0, t_transient=10.0, chunk_size=CHUNK)
+    for name in a.data_vars:
+        np.testing.assert_array_equal(a[name].values, b[name].values)
+    with pytest.raises(ValueError, match="either"):
+        ss.classify_grid(v0=1.0, protocol=proto, t_end=30.0)
+    with pytest.raises(TypeError, match="Protocol"):
+        ss.classify_grid(v0=1.0, protocol={"t_end": 30.0})
+    # A name that is both a parameter and an option is refused until the option object
+    # is given; then it is the parameter.
+    system = models.SingleMassBelt(friction=models.InverseVelocity())
+    with pytest.raises(ValueError, match="both the parameter `delta`"):
+        ss.classify_grid(system, delta=np.array([1.0, 2.0]))
+    ds = ss.classify_grid(
+        system, delta=np.array([1.0, 2.0]), protocol=ss.Protocol(t_end=20.0, t_transient=10.0)
+    )
+    assert ds.delta.attrs["long_name"] == "velocity-weakening coefficient"
+    assert ds.attrs["delta"] == 0.1  # the protocol's
+
+
+def test_single_indicator_name():
+    ds = ss.classify_grid(
+        v0=np.array([2.5]), indicators="orbit", t_end=30.0, t_transient=15.0, chunk_size=1
+    )
+    assert "orbit_divergence" in ds and "divergence" not in ds
+    with pytest.raises(ValueError, match="unknown indicator 'lyapunovs'"):
+        ss.classify_grid(v0=2.5, indicators="lyapunovs")
+    with pytest.raises(TypeError, match="indicators"):
+        ss.classify_grid(v0=2.5, indicators=[ss.TwinTest, 3])
 
 
 def test_simulate_bad_input():

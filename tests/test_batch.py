@@ -6,7 +6,7 @@ import pytest
 import xarray as xr
 
 import stickslip_jax as ss
-import stickslip_jax._batch as batch_module
+import stickslip_jax.sweep._batch as batch_module
 
 V0 = np.array([1.0, 2.5])
 T01 = np.array([0.5, 30.0])
@@ -34,15 +34,17 @@ def test_chunking_does_not_change_results():
 
 
 def test_no_recompilation_across_values(monkeypatch):
-    # The two passes of a sweep, each traced once (nominal_batch and twin_batch look
-    # them up in the module at trace time).
+    # The two passes of a sweep, each traced at most once (nominal_batch and twin_batch
+    # look them up in the module at trace time) for three sweeps of 6 points in chunks
+    # of 6 with other parameter values, another swept parameter, other protocol numbers,
+    # tolerances, band and escape radius: all traced. (A chunk size no other test uses,
+    # so that run alone each pass is traced exactly once here.)
     for name in ("nominal_pass", "twin_pass"):
         counted = eqx.debug.assert_max_traces(getattr(batch_module, name), max_traces=1)
         monkeypatch.setattr(batch_module, name, counted)
-    # A chunk size no other test uses, so the first call below traces exactly once.
-    kwargs = {"chunk_size": 5, "T02": 19.62}
-    ss.classify_grid(v0=np.array([1.0, 2.0]), T01=np.array([10.0, 20.0]), **kwargs)
-    ss.classify_grid(v0=np.array([1.5, 3.0]), T01=np.array([5.0, 40.0]), **kwargs)
+    kwargs = {"chunk_size": 6, "T02": 19.62}
+    ss.classify_grid(v0=np.array([1.0, 2.0]), T01=np.array([10.0, 20.0, 25.0]), **kwargs)
+    ss.classify_grid(v0=np.array([1.5, 3.0, 3.5]), T01=np.array([5.0, 40.0]), **kwargs)
     ss.classify_grid(
         v0=np.array([1.5]),
         T01=30.0,
@@ -55,8 +57,9 @@ def test_no_recompilation_across_values(monkeypatch):
         perturbation=0.01,
         y0=(0.1, 0.0, 0.0, 0.0),
         m1=3.0,
-        k2=np.array([5.0, 6.0]),
+        k2=np.array([5.0, 6.0, 6.5, 7.0, 7.5, 8.0]),
         regularisation=2e-5,
+        escape_radius=1e5,
         **kwargs,
     )
 
@@ -117,8 +120,8 @@ def test_other_solvers_agree(solver_name):
 def test_progress_counts_both_passes(monkeypatch):
     # Two passes report their chunks as they finish (the first pass a share of its
     # points), and the reports add up to the points of the grid.
-    import stickslip_jax._classify as classify_module
-    from stickslip_jax._progress import Progress
+    import stickslip_jax.api._classify as classify_module
+    from stickslip_jax.sweep import Progress
 
     bars = []
 

@@ -3,7 +3,7 @@ test, their agreement, and the Dataset contract of their variables.
 
 Reference values come from systems with known exponents (Lorenz, linear oscillators),
 from known series (logistic map, sinusoids) and, for the stick-slip model, from the
-exact event-driven integrator of ``tests/reference.py`` -- never from the code under
+exact event-driven integrator of ``stickslip_jax.testing`` -- never from the code under
 test.
 """
 
@@ -12,17 +12,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import reference
 import xarray as xr
 
 import stickslip_jax as ss
-import stickslip_jax._batch as batch_module
-from stickslip_jax._chaos import (
-    DEFAULT_LYAPUNOV_DURATION,
+import stickslip_jax.sweep._batch as batch_module
+from stickslip_jax import testing as reference
+from stickslip_jax.indicators import (
     hausdorff_polyline,
     phase_aligned_divergence,
     resolve_indicators,
 )
+from stickslip_jax.indicators._benettin import DEFAULT_LYAPUNOV_DURATION
 
 ALL = ("twin", "lyapunov", "orbit", "zero_one")
 ALPHA = 1.0 / 3.0
@@ -617,7 +617,7 @@ def test_indicator_option_checks():
 
     assert [i.name for i in resolve(("zero_one", "twin"))] == ["twin", "zero_one"]
     assert [i.name for i in resolve("lyapunov")] == ["lyapunov"]
-    with pytest.raises(ValueError, match=r"unknown indicator.*'twins'.*valid names"):
+    with pytest.raises(ValueError, match=r"unknown indicator 'twins'.*built-in ones"):
         resolve(("twin", "twins"))
     with pytest.raises(ValueError, match="more than once"):
         resolve(("twin", ss.TwinTest()))

@@ -1,6 +1,6 @@
 """Differentiable amplitudes (issue 4): derivatives against the exact reference.
 
-Reference values come from ``tests/reference.py`` (event-driven, SciPy, no shared code)
+Reference values come from ``stickslip_jax.testing`` (event-driven, SciPy, no shared code)
 or from the closed-form solution of the frictionless (linear) case, never from the code
 under test. The derivative of the exact amplitude is estimated by central finite
 differences; the step study (``test_fd_step_plateau``, and the full one marked slow)
@@ -19,11 +19,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import reference as R
 import scipy.optimize
 import xarray as xr
 
 import stickslip_jax as ss
+from stickslip_jax import testing as R
 
 #: Regular points (v0, T01, T02) of the paper: Figures 9, 10 (oscillator 1 slip-slip,
 #: oscillator 2 stick-slip) and 11a (both stick-slip).

@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 
 import stickslip_jax as ss
-from stickslip_jax._batch import chunk_size_for, classify_batch
-from stickslip_jax._sharding import batch_runner
+from stickslip_jax.sweep import batch_runner, chunk_size_for, nominal_batch
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,19 +36,20 @@ SCRIPT = textwrap.dedent(
     jax.config.update("jax_numpy_dtype_promotion", "strict")
     jax.config.update("jax_numpy_rank_promotion", "raise")
     import stickslip_jax as ss
-    from stickslip_jax._batch import chunk_size_for, run_chunks
-    from stickslip_jax._grid import make_grid
-    from stickslip_jax._options import make_numerics, make_protocol
-    from stickslip_jax._sharding import batch_runner
-    from stickslip_jax._batch import classify_batch
+    from stickslip_jax import models
+    from stickslip_jax.indicators import resolve_indicators
+    from stickslip_jax.numerics import Numerics, Protocol, resolve_numerics, resolve_protocol
+    from stickslip_jax.sweep import (
+        CLASSIFY, Sweep, batch_runner, chunk_size_for, make_grid, nominal_batch, run_chunks,
+        template_of)
 
     kw, sim, store = json.loads(sys.argv[1]), json.loads(sys.argv[2]), sys.argv[3]
     devices = jax.local_devices()
     assert len(devices) == 2, devices
-    assert batch_runner(classify_batch).n_devices == 2
+    assert batch_runner(nominal_batch).n_devices == 2
     # Inside jax.default_device only that device is used.
     with jax.default_device(devices[1]):
-        assert batch_runner(classify_batch).devices == (devices[1],)
+        assert batch_runner(nominal_batch).devices == (devices[1],)
     # Default chunks: at most an equal share of the points per device.
     assert chunk_size_for(10, None, 2**30) == 5
     assert chunk_size_for(1000, None, 2**30) == 128
@@ -60,7 +60,7 @@ SCRIPT = textwrap.dedent(
     # caller's x64 setting.
     runner = batch_runner(lambda b, p, n: b * p + n, devices)
     with jax.enable_x64(True):
-        outs = runner.map([np.full(2, float(i)) for i in range(7)], 2.0, 1.0)
+        outs = runner.map([np.full(2, float(i)) for i in range(7)], (2.0, 1.0))
     assert [o.tolist() for o in outs] == [[2.0 * i + 1] * 2 for i in range(7)], outs
     assert all(o.dtype == np.float64 for o in outs)
     def fail(b, p, n):
@@ -68,7 +68,7 @@ SCRIPT = textwrap.dedent(
             raise RuntimeError("batch 3")
         return b
     try:
-        batch_runner(fail, devices).map([np.zeros(i + 1) for i in range(6)], 0, 0)
+        batch_runner(fail, devices).map([np.zeros(i + 1) for i in range(6)], (0, 0))
     except RuntimeError as e:
         assert str(e) == "batch 3"
     else:
@@ -76,18 +76,17 @@ SCRIPT = textwrap.dedent(
 
     # The chunk loop on one device and on both: bitwise the same.
     dt = np.dtype("float64")
-    values = {k: kw[k] for k in ("v0", "T01", "T02")}
-    grid = make_grid(values)
+    system = models.TwoMassBelt()
+    grid = make_grid(system, {k: kw[k] for k in ("v0", "T01", "T02")})
     with jax.enable_x64(True):
-        protocol = make_protocol(y0=ss.DEFAULT_Y0, t_end=kw["t_end"],
-            t_transient=kw["t_transient"], alpha=1 / 3, delta=0.1, perturbation=0.005,
-            dtype=dt)
-        numerics = make_numerics(solver=None, rtol=None, atol=None, max_steps=200_000,
-            regularisation=None, escape_radius=1e6, dtype=dt)
+        protocol = resolve_protocol(
+            Protocol(t_end=kw["t_end"], t_transient=kw["t_transient"]), system, dt)
+        numerics = resolve_numerics(Numerics(), resolve_indicators(
+            "twin", t_transient=kw["t_transient"], t_end=kw["t_end"], dtype=dt))
         size = chunk_size_for(grid.size, kw["chunk_size"], 2**30)
-        one = run_chunks(grid.points, protocol, numerics, chunk_size=size, dtype=dt,
-            devices=devices[:1])
-        two = run_chunks(grid.points, protocol, numerics, chunk_size=size, dtype=dt)
+        context = (template_of(system), protocol, numerics)
+        one = run_chunks(Sweep(CLASSIFY, context, size, dt, devices[:1]), grid.points)
+        two = run_chunks(Sweep(CLASSIFY, context, size, dt), grid.points)
     for name in one:
         assert one[name].dtype == two[name].dtype, name
         assert np.array_equal(one[name], two[name], equal_nan=True), name
@@ -123,7 +122,7 @@ def test_two_devices_give_the_results_of_one(tmp_path):
     got = json.loads(proc.stdout.strip().splitlines()[-1])
 
     # This process has one device.
-    assert batch_runner(classify_batch).n_devices == 1
+    assert batch_runner(nominal_batch).n_devices == 1
     assert chunk_size_for(10, None, 2**30) == 10
     ds = ss.classify_grid(**KW)
     for name in ds.data_vars:
@@ -138,10 +137,10 @@ def test_two_devices_give_the_results_of_one(tmp_path):
 
 
 def test_single_device_runner():
-    runner = batch_runner(classify_batch)
-    assert runner is batch_runner(classify_batch)  # cached: no recompilation
+    runner = batch_runner(nominal_batch)
+    assert runner is batch_runner(nominal_batch)  # cached: no recompilation
     assert runner.n_devices == 1
-    assert runner.fn is classify_batch
-    assert runner.map([], None, None) == []
+    assert runner.fn is nominal_batch
+    assert runner.map([], ()) == []
     with pytest.raises(ValueError, match="at least one"):
-        batch_runner(classify_batch, devices=[])
+        batch_runner(nominal_batch, devices=[])

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from stickslip_jax._solve import _straight_line_step, rk_step, straight_line_capable
+from stickslip_jax.numerics._rk import _straight_line_step, rk_step, straight_line_capable
 
 SOLVERS = [
     diffrax.Tsit5(),
@@ -107,16 +107,16 @@ def test_rk_step_falls_back_to_the_solver_step():
 
 def test_projected_step_equals_full_state_step():
     """ProjectedSolver's step on q with frozen stick flags = diffrax's on the whole state."""
-    from stickslip_jax._model import Params
-    from stickslip_jax._solve import Args, NullMonitor, ProjectedSolver, _vf
+    from stickslip_jax import models
+    from stickslip_jax.numerics import Args, NullMonitor, ProjectedSolver, vector_field
 
     class GenericTsit5(diffrax.Tsit5):  # overriding step: diffrax's own stage loop
         def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
             return super().step(terms, t0, t1, y0, args, solver_state, made_jump)
 
-    params = Params(v0=jnp.asarray(1.0), T01=jnp.asarray(30.0), T02=jnp.asarray(19.62))
-    args = Args(params, jnp.asarray(1e-5), jnp.asarray(60.0), jnp.asarray(120.0))
-    terms = diffrax.ODETerm(_vf)
+    system = models.TwoMassBelt(v0=1.0, T01=30.0, T02=19.62)
+    args = Args(system, jnp.asarray(1e-5), jnp.asarray(60.0), jnp.asarray(120.0), jnp.asarray(1e6))
+    terms = diffrax.ODETerm(vector_field)
     # Two copies, mass 1 of copy 0 stuck (at belt speed), the rest slipping.
     q = jnp.asarray([[0.3, 1.0, -0.2, 0.4], [0.1, -0.5, 0.7, 2.0]])
     y = {"q": q, "stuck": jnp.asarray([[1.0, 0.0], [0.0, 0.0]])}

@@ -20,8 +20,9 @@ import pytest
 import xarray as xr
 
 import stickslip_jax as ss
-import stickslip_jax._store as store_module
-from stickslip_jax._progress import Progress
+import stickslip_jax.io._files as files_module
+import stickslip_jax.io._store as store_module
+from stickslip_jax.sweep import Progress
 
 # 8 points in 4 chunks of 2; short protocol so every test is quick.
 KW = {
@@ -151,7 +152,7 @@ def test_sigkill_then_resume(tmp_path, reference, caplog, subprocess_env):
     survived = chunk_files(path)
     assert 1 <= len(survived) < N_CHUNKS
     # Left-overs of the dead writer (its pid) are cleaned; others' are kept.
-    stale = path / f".chunk-000003.nc~{store_module._host()}~{proc.pid}~abcd.tmp"
+    stale = path / f".chunk-000003.nc~{files_module.host()}~{proc.pid}~abcd.tmp"
     stale.write_bytes(b"partial")
     foreign = path / ".chunk-000003.nc~otherhost~1~abcd.tmp"
     foreign.write_bytes(b"partial")
@@ -258,12 +259,12 @@ def test_read_only_directory(tmp_path, reference, caplog, monkeypatch):
     mode = path.stat().st_mode
     path.chmod(stat.S_IRUSR | stat.S_IXUSR)
     if os.geteuid() == 0:  # root ignores the mode bits: simulate the refusal
-        real = store_module._create_tmp
+        real = files_module.create_tmp
 
         def denied(directory, name):
             raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(directory))
 
-        monkeypatch.setattr(store_module, "_create_tmp", denied)
+        monkeypatch.setattr(files_module, "create_tmp", denied)
     try:
         caplog.clear()
         with pytest.raises(
@@ -274,7 +275,7 @@ def test_read_only_directory(tmp_path, reference, caplog, monkeypatch):
     finally:
         path.chmod(mode)
         if os.geteuid() == 0:
-            monkeypatch.setattr(store_module, "_create_tmp", real)
+            monkeypatch.setattr(files_module, "create_tmp", real)
     caplog.clear()
     same(ss.classify_grid(**KW, store=path), reference)
     assert computed_chunks(caplog.text) == 2
@@ -291,7 +292,7 @@ def test_read_only_directory(tmp_path, reference, caplog, monkeypatch):
 def test_full_disk(tmp_path, reference, caplog, monkeypatch, failure):
     caplog.set_level(logging.INFO, logger="stickslip_jax")
     path = tmp_path / "sweep"
-    real = store_module._write_netcdf
+    real = files_module.write_netcdf
     calls = []
 
     def full_after_two(ds, tmp, encoding):
@@ -303,7 +304,7 @@ def test_full_disk(tmp_path, reference, caplog, monkeypatch, failure):
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         raise RuntimeError("NetCDF: HDF error")  # netCDF4 reports no errno
 
-    monkeypatch.setattr(store_module, "_write_netcdf", full_after_two)
+    monkeypatch.setattr(files_module, "write_netcdf", full_after_two)
     monkeypatch.setattr(
         store_module.shutil, "disk_usage", lambda p: type("U", (), {"free": 1024})()
     )

@@ -1,4 +1,4 @@
-"""Validation against the independent exact event-driven solution (tests/reference.py).
+"""Validation against the independent exact event-driven solution (stickslip_jax.testing).
 
 Reference values are computed here, at test time, by the exact mode-switching
 integrator, which shares no code with the library.
@@ -6,9 +6,9 @@ integrator, which shares no code with the library.
 
 import numpy as np
 import pytest
-import reference
 
 import stickslip_jax as ss
+from stickslip_jax import testing as reference
 
 # The paper's named points (Figures 7-13) and what the paper says about them.
 PAPER = {

@@ -1,0 +1,17 @@
+"""The public functions: classify_grid, simulate, amplitudes, sensitivity_map and the
+agreement of indicators."""
+
+from ._agreement import Agreement as Agreement, indicator_agreement as indicator_agreement
+from ._amplitudes import DEFAULT_SMOOTHING as DEFAULT_SMOOTHING, amplitudes as amplitudes
+from ._arguments import Execution as Execution
+from ._classify import (
+    PAPER_SECTION_T01 as PAPER_SECTION_T01,
+    PAPER_SECTION_T02 as PAPER_SECTION_T02,
+    classify_grid as classify_grid,
+    paper_axis as paper_axis,
+)
+from ._sensitivity import (
+    AMPLITUDE_STATUS_MEANINGS as AMPLITUDE_STATUS_MEANINGS,
+    sensitivity_map as sensitivity_map,
+)
+from ._simulate import simulate as simulate

@@ -1,0 +1,254 @@
+"""``classify_grid``: the paper's classification over a parameter grid, as a Dataset."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import xarray as xr
+
+from ..indicators import CORE_VARIABLES, indicators_config, resolve_indicators
+from ..io import build_dataset, grid_metadata, run_with_store, store_config, variable_to_json
+from ..models import AbstractBeltSystem
+from ..numerics import Numerics, Protocol, protocol_config, resolve_numerics, resolve_protocol
+from ..sweep import (
+    BYTES_PER_POINT,
+    CLASSIFY,
+    Progress,
+    Sweep,
+    chunk_size_for,
+    make_grid,
+    run_chunks,
+    template_of,
+)
+from ._arguments import Execution, split_arguments, system_argument
+
+__all__ = [
+    "PAPER_SECTION_T01",
+    "PAPER_SECTION_T02",
+    "classify_grid",
+    "paper_axis",
+    "system_structure",
+]
+
+#: The paper's two sections (Figures 3-6).
+PAPER_SECTION_T02: float = 19.62
+PAPER_SECTION_T01: float = 29.43
+
+
+def paper_axis(name: str) -> np.ndarray:
+    """The grid of a swept parameter of the paper's section when none is given.
+
+    The paper samples with ``dv0 = 0.1`` and ``dT0i = 1`` but gives no ranges; we use
+    ``v0 = 0.1 .. 4.0`` (the paper's named points lie in 0.9 .. 3.4) and
+    ``T0i = 0 .. 50`` (they lie in 0.5 .. 41).
+    """
+    if name == "v0":
+        return np.round(np.arange(1, 41) * 0.1, 10)
+    if name in ("T01", "T02"):
+        return np.arange(0.0, 51.0)
+    raise ValueError(f"no paper axis for {name!r}")
+
+
+def system_structure(system: AbstractBeltSystem) -> dict:
+    """The structure of ``system`` (class, ``n``, its template and fixed data) as
+    JSON-safe data: what a store checks besides the parameter values."""
+    template = template_of(system)
+    data = [
+        np.asarray(leaf, np.float64).tolist()
+        for leaf in jax.tree_util.tree_leaves(template)
+        if isinstance(leaf, np.ndarray | jax.Array)
+    ]
+    return {
+        "class": f"{type(system).__module__}.{type(system).__qualname__}",
+        "n": int(system.n),
+        "template": repr(template),
+        "data": data,
+    }
+
+
+def classify_grid(
+    system: AbstractBeltSystem | None = None,
+    /,
+    *,
+    protocol: Protocol | None = None,
+    numerics: Numerics | None = None,
+    execution: Execution | None = None,
+    indicators=("twin",),
+    progress: bool = False,
+    store=None,
+    **parameters,
+) -> xr.Dataset:
+    r"""Classify chaotic/regular and stick-slip/slip-slip motion over a parameter grid.
+
+    The method of Awrejcewicz, Dzyubak & Grebogi (2005), sections 3-5, for any
+    belt-driven friction system (default the paper's
+    :class:`~stickslip_jax.models.TwoMassBelt`, eq. (1)). For every grid point:
+
+    - the nominal trajectory from ``y0`` over ``[0, t_end]``; over the analysis window
+      ``[t_transient, t_end]`` the characteristic amplitudes
+      :math:`A_i = (\max x_i - \min x_i)/2`;
+    - a twin trajectory whose ``twin_components`` (default every position) start
+      shifted by ``perturbation * A_i``; the divergence
+      :math:`D_i = \max_{t \in \mathrm{window}} |x_i - \tilde x_i| / A_i`; oscillator
+      ``i`` is *chaotic* when :math:`D_i > \alpha` (eq. (6)), the point
+      *hyper-chaotic* when at least two oscillators are;
+    - the stick intervals (:math:`\dot x_i = v_0`, eq. (4)) inside the window: the
+      longest :math:`\max \Delta t_{st,i}`, their number and the stuck fraction; the
+      paper's classes (none, < 0.5, 0.5..2, 2..5, > 5 s) and condition (5)
+      :math:`|v_0| \max \Delta t_{st,i} > \delta A_i`.
+
+    The grid is solved as one ``jax.vmap``-ped batch of diffrax solves of the
+    regularised system (smoothed friction plus sticking projection, see
+    :class:`~stickslip_jax.Regularisation`), in chunks; the indicators are reductions
+    accumulated inside the solver loop.
+
+    **Arguments:**
+
+    - ``system`` (positional): an :class:`~stickslip_jax.models.AbstractBeltSystem`;
+      default ``TwoMassBelt()``.
+    - parameters by name (``v0=..., T01=...``; any of ``system.parameters()``): a 1-D
+      array becomes a dimension coordinate named after the parameter (in the
+      system's parameter order), a scalar a fixed value; the others keep the system's
+      values. ``classify_grid()`` with nothing at all computes the paper's section
+      ``T02 = 19.62`` over ``v0 = 0.1..4.0`` (step 0.1) x ``T01 = 0..50`` (step 1).
+    - ``protocol``: a :class:`~stickslip_jax.Protocol` (``t_end = 120`` s,
+      ``t_transient = 60`` s, ``alpha = 1/3``, ``delta = 0.1``,
+      ``perturbation = 0.005``, ``y0`` (the system's initial state),
+      ``twin_components``), or its fields as keywords.
+    - ``numerics``: a :class:`~stickslip_jax.Numerics` (``solver = diffrax.Tsit5()``,
+      ``rtol``, ``atol`` (``1e-8`` in float64, ``1e-6`` in float32),
+      ``max_steps = 200_000``, ``regularisation`` (band ``1e-5`` m/s, ``1e-3`` in
+      float32), ``escape_radius = 1e6``, ``dtype = "float64"``), or its fields as
+      keywords. Tolerances, band and escape radius are traced (no recompilation);
+      ``solver``, ``max_steps``, ``dtype`` and ``twin_components`` compile anew.
+    - ``execution``: an :class:`~stickslip_jax.Execution` (``chunk_size``,
+      ``memory_budget``, ``process_index``, ``process_count``, ``wait``), or its fields
+      as keywords.
+    - ``indicators``: a name, an indicator instance or a sequence of them; default
+      ``("twin",)``, the paper's test alone. Built in: ``"twin"``
+      (:class:`~stickslip_jax.TwinTest`), ``"lyapunov"``
+      (:class:`~stickslip_jax.LyapunovExponent`, ``lyapunov`` [s-1] and its own
+      ``lyapunov_status``), ``"orbit"`` (:class:`~stickslip_jax.OrbitTest`,
+      ``orbit_divergence``, ``orbit_chaotic``, ``orbit_phase_shift``), ``"zero_one"``
+      (:class:`~stickslip_jax.ZeroOneTest`, ``zero_one`` and ``zero_one_status``); a
+      user's :class:`~stickslip_jax.AbstractIndicator` subclass is used as it is.
+      Without ``"twin"``, ``divergence``, ``chaotic`` and ``hyperchaotic`` are left out.
+    - ``progress``: print points done, rate and ETA to stderr.
+    - ``store``: a directory the finished chunks are streamed to (one netCDF file per
+      chunk, atomically); calling again with the same arguments and ``store`` computes
+      only the missing chunks and returns a Dataset identical to an uninterrupted run
+      (except ``history``). A store of another configuration is refused with a
+      ``StoreError`` naming what differs; a failed write (full disk, read-only
+      directory) raises an ``OSError`` and loses nothing already stored. Several
+      processes share one store with ``process_index=i, process_count=n``.
+
+    The chunks are shared between all local JAX devices, each running whole on the
+    first free one; a point's result does not depend on its chunk, the order or the
+    devices (bit for bit, up to 256 points per chunk on a CPU).
+
+    **Returns** an ``xarray.Dataset`` with dims named after the swept parameters and
+    ``oscillator = 1..n``: per point and oscillator ``amplitude`` [m],
+    ``max_stick_time`` [s], ``stick_count``, ``stick_fraction``, ``stick_class``
+    (0..4), ``brief_stick`` (0/1) and the twin test's ``divergence``, ``chaotic``; per
+    point ``hyperchaotic``, ``status`` (0 ok, 1 max_steps_reached, 2 nonfinite,
+    3 escaped, 4 solver_error) and ``n_steps``; the other indicators' variables.
+    Floats are NaN and flags 0 where ``status != 0``; one failed point never stops the
+    sweep. The configuration is in the attributes (``config_json`` holds all of it).
+
+    Example:
+
+    >>> import numpy as np, stickslip_jax as ss
+    >>> ds = ss.classify_grid(v0=np.array([1.0, 2.5]), T01=30.0, T02=19.62)
+    >>> ds.chaotic.sel(oscillator=1).values.tolist()
+    [1, 0]
+    """
+    explicit = system is not None
+    system = system_argument(system, "classify_grid")
+    values, options = split_arguments(
+        "classify_grid",
+        system,
+        parameters,
+        {"protocol": protocol, "numerics": numerics, "execution": execution},
+    )
+    if not explicit and not values:  # the main job's section
+        values = {"v0": paper_axis("v0"), "T01": paper_axis("T01"), "T02": PAPER_SECTION_T02}
+    grid = make_grid(system, values)
+    if not isinstance(progress, bool):
+        raise ValueError(f"`progress` must be True or False, got {progress!r}.")
+    prot, num, exe = options["protocol"], options["numerics"], options["execution"]
+    dt = np.dtype(num.dtype)
+    if store is None and any(
+        v is not None for v in (exe.process_index, exe.process_count, exe.wait)
+    ):
+        raise ValueError(
+            "`process_index`, `process_count` and `wait` split a sweep between "
+            "processes through a store; give `store=` as well."
+        )
+    reserved = [v.name for v in CORE_VARIABLES]
+
+    with jax.enable_x64(dt == np.float64):
+        rprot = resolve_protocol(prot, system, dt)
+        resolved = resolve_indicators(
+            indicators,
+            t_transient=prot.t_transient,
+            t_end=prot.t_end,
+            dtype=dt,
+            reserved=reserved,
+        )
+        rnum = resolve_numerics(num, resolved)
+        per_point = int(BYTES_PER_POINT * max(1.0, system.n / 2))
+        size = chunk_size_for(grid.size, exe.chunk_size, exe.memory_budget, per_point)
+        sweep = Sweep(CLASSIFY, (template_of(system), rprot, rnum), size, dt)
+        bar = Progress(grid.size, enabled=progress, label="classify_grid")
+        variables = [*CORE_VARIABLES, *(v for ind in resolved for v in ind.variables())]
+        config = {
+            "system": type(system).__name__,
+            "n_oscillators": int(system.n),
+            **{f"param_{k}": v for k, v in grid.scalars.items()},
+            "swept": ",".join(grid.axes) if grid.axes else "none",
+            **protocol_config(rprot, system.state_names()),
+            "chunk_size": size,
+            **num.config(),
+            **indicators_config(resolved),
+        }
+        if store is None:
+            outputs = run_chunks(sweep, grid.points, on_chunk=bar)
+        else:
+            outputs = run_with_store(
+                sweep,
+                grid,
+                store_config(
+                    function="classify_grid",
+                    system=system_structure(system),
+                    grid=grid,
+                    protocol=protocol_config(rprot, system.state_names()),
+                    numerics={
+                        **num.config(),
+                        "solver_repr": repr(num.solver),
+                    },
+                    indicators=indicators_config(resolved),
+                    chunk_size=size,
+                    dataset={
+                        "title": "stickslip_jax classify_grid",
+                        "parameters": grid_metadata(grid),
+                        "variables": [variable_to_json(v) for v in variables],
+                        "attrs": config,
+                    },
+                ),
+                store,
+                on_chunk=bar,
+                process_index=exe.process_index,
+                process_count=exe.process_count,
+                wait=exe.wait,
+            )
+
+    return build_dataset(
+        grid.axes,
+        grid.scalars,
+        grid_metadata(grid),
+        outputs,
+        variables,
+        config,
+        n=system.n,
+        title="stickslip_jax classify_grid",
+    )

@@ -1,0 +1,38 @@
+"""Indicators: the paper's twin test and further chaos indicators, one per file, as
+reductions of the vmapped solves of one grid point."""
+
+from ._base import (
+    AbstractIndicator as AbstractIndicator,
+    PointContext as PointContext,
+    Variable as Variable,
+    flags as flags,
+    safe_ratio as safe_ratio,
+)
+from ._benettin import lyapunov_exponent as lyapunov_exponent
+from ._lyapunov import LyapunovExponent as LyapunovExponent
+from ._orbit import (
+    OrbitTest as OrbitTest,
+    hausdorff_polyline as hausdorff_polyline,
+    phase_aligned_divergence as phase_aligned_divergence,
+)
+from ._point import (
+    CORE_VARIABLES as CORE_VARIABLES,
+    STICK_CLASS_EDGES as STICK_CLASS_EDGES,
+    STICK_CLASS_MEANINGS as STICK_CLASS_MEANINGS,
+    classify_point as classify_point,
+    make_args as make_args,
+    nominal_pass as nominal_pass,
+    twin_pass as twin_pass,
+)
+from ._registry import (
+    INDICATOR_NAMES as INDICATOR_NAMES,
+    indicator_variables as indicator_variables,
+    indicators_config as indicators_config,
+    resolve_indicators as resolve_indicators,
+)
+from ._twin import TwinTest as TwinTest
+from ._zero_one import (
+    ZeroOneTest as ZeroOneTest,
+    zero_one_frequencies as zero_one_frequencies,
+    zero_one_test as zero_one_test,
+)

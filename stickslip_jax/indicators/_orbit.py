@@ -1,0 +1,268 @@
+"""The phase-aware twin test: the twin's divergence from the nominal *orbit* (our
+extension of the paper's method), and the orbit distances it uses."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._base import AbstractIndicator, Variable, flags, integer, number, safe_ratio
+
+__all__ = ["OrbitTest", "hausdorff_polyline", "phase_aligned_divergence"]
+
+
+#: Tolerance on ``max_i D_i`` within which the alignment with the smallest ``|shift|``
+#: is preferred to the best one (so that of near-equal alignments, e.g. multiples of the
+#: period, the smallest shift is reported); changes ``O_i`` by at most this much.
+_TIE_BREAK = 1e-3
+
+
+def phase_aligned_divergence(
+    nominal: Float[Array, "n k"],
+    twin: Float[Array, "n k"],
+    scale: Float[Array, " k"],
+    max_shift: int,
+    refine: int = 10,
+) -> tuple[Array, Array]:
+    r"""Twin divergence after the best rigid phase (time) shift.
+
+    ``nominal`` and ``twin`` are sampled on the same uniform grid of ``n`` times;
+    ``max_shift`` (static) is the largest shift in samples. The twin's middle part
+    ``j = S .. n - S - 1`` (``S = max_shift``) is compared with the nominal shifted by
+    ``s`` samples, ``|s| <= S``:
+
+    .. math:: D_i(s) = \max_j |x_i(j + s) - \tilde x_i(j)| / \mathrm{scale}_i,
+
+    the shift minimising :math:`\max_i D_i(s)` (one shift for all components: the
+    system is autonomous, a phase shift is a time shift of the whole state) is found
+    over the integer shifts and refined to ``1 / refine`` of a sample by linear
+    interpolation of the nominal samples. Of near-equal alignments (multiples of a
+    period) the smallest ``|s|`` wins: the integer shift with the smallest ``|s|``
+    among those within half a sample step of the best one is refined too, and kept
+    when its refined ``max_i D_i`` is within ``1e-3`` of the best refined one. Returns
+    ``(D(s*), s*)`` (``s*`` in samples, ``twin(t) ~ nominal(t + s* dt)``).
+    """
+    n = nominal.shape[0]
+    S = int(max_shift)
+    if not 0 <= 2 * S < n - 1:
+        raise ValueError(f"`max_shift` must lie in [0, (n - 1) / 2), got {S} for n = {n}.")
+    n_sub = n - 2 * S
+    sub = twin[S : S + n_sub]
+
+    def dev_at(k):
+        seg = jax.lax.dynamic_slice_in_dim(nominal, k, n_sub, 0)
+        return safe_ratio(jnp.max(jnp.abs(seg - sub), axis=0), scale)
+
+    ks = jnp.arange(2 * S + 1)
+    devs = jax.lax.map(dev_at, ks, batch_size=min(16, 2 * S + 1))
+    if S == 0:
+        return devs[0], jnp.zeros((), nominal.dtype)
+    score = jnp.max(devs, axis=1)
+    # The integer shifts are only accurate to the sampling error of a one-sample offset
+    # (``slack``): of the shifts within it of the best one, the smallest |shift| is the
+    # candidate phase (otherwise a multiple of the period that happens to fall closer to
+    # the sample grid would be reported). Both it and the best integer shift are refined.
+    steps = safe_ratio(jnp.max(jnp.abs(jnp.diff(nominal, axis=0)), axis=0), scale)
+    slack = 0.5 * jnp.max(steps)
+    k_best = jnp.argmin(score)
+    near = score <= score[k_best] + slack
+    k_small = jnp.argmin(jnp.where(near, jnp.abs(ks - S), 2 * S + 1))
+
+    frac = jnp.linspace(-1.0, 1.0, 2 * refine + 1, dtype=nominal.dtype)
+
+    def dev_frac(p):
+        lo = jnp.minimum(jnp.floor(p).astype(jnp.int32), 2 * S - 1)
+        w = p - lo.astype(p.dtype)
+        a = jax.lax.dynamic_slice_in_dim(nominal, lo, n_sub, 0)
+        b = jax.lax.dynamic_slice_in_dim(nominal, lo + 1, n_sub, 0)
+        seg = (1 - w) * a + w * b
+        return safe_ratio(jnp.max(jnp.abs(seg - sub), axis=0), scale)
+
+    def refined(k):
+        pos = jnp.clip(k.astype(nominal.dtype) + frac, 0, 2 * S)
+        fdevs = jax.vmap(dev_frac)(pos)
+        i = jnp.argmin(jnp.max(fdevs, axis=1))
+        return fdevs[i], pos[i] - S
+
+    dev_b, s_b = refined(k_best)
+    dev_s, s_s = refined(k_small)
+    # Of (near) equal alignments, e.g. multiples of the period, the smallest shift wins.
+    small = jnp.max(dev_s) <= jnp.max(dev_b) + _TIE_BREAK
+    return jnp.where(small, dev_s, dev_b), jnp.where(small, s_s, s_b)
+
+
+def _points_to_polyline(points, line, block: int):
+    """Distance of each point of ``points`` (m, k) to the polyline ``line`` (n, k)."""
+    a = line[:-1]
+    ab = line[1:] - a
+    ab2 = jnp.sum(ab * ab, axis=-1)
+    safe = jnp.where(ab2 > 0, ab2, 1)
+    m = points.shape[0]
+    nb = -(-m // block)
+    pad = nb * block - m
+    pts = jnp.concatenate([points, jnp.repeat(points[-1:], pad, axis=0)]) if pad else points
+    pts = pts.reshape(nb, block, points.shape[1])
+
+    def one(blk):
+        ap = blk[:, None, :] - a[None, :, :]
+        s = jnp.clip(jnp.sum(ap * ab[None], axis=-1) / safe[None], 0, 1)
+        r = ap - s[..., None] * ab[None]
+        return jnp.min(jnp.sum(r * r, axis=-1), axis=1)
+
+    return jnp.sqrt(jax.lax.map(one, pts).reshape(-1)[:m])
+
+
+def hausdorff_polyline(p: Float[Array, "n k"], q: Float[Array, "m k"], block: int = 16) -> Array:
+    """Symmetric Hausdorff distance between the polylines ``p`` and ``q``.
+
+    Point-to-segment distances, computed in blocks of ``block`` points (memory
+    ``O(block * n)``).
+    """
+    return jnp.maximum(
+        jnp.max(_points_to_polyline(q, p, block)), jnp.max(_points_to_polyline(p, q, block))
+    )
+
+
+class OrbitTest(AbstractIndicator):
+    r"""Phase-aware twin test: divergence of the twin from the nominal *orbit*.
+
+    **Our extension of the paper's method.** The system is autonomous: after a chaotic
+    transient the twin can settle on the nominal's stable limit cycle with a constant
+    phase shift, so the paper's time-aligned distance exceeds ``alpha A_i`` although
+    the motion in the window is periodic. This test allows for that shift. Both
+    trajectories of the twin solve are sampled at ``samples`` uniform times over the
+    window ``[t_transient, t_end]`` (default 1201, ``dt = 0.05`` s for the paper's
+    window).
+
+    - ``metric="shift"`` (default): the nominal orbit parametrised by time, up to a
+      rigid phase shift ``tau``, ``|tau| <= max_shift * (t_end - t_transient)``
+      (default a tenth of the window, 6 s). A phase is only defined modulo the period,
+      so ``max_shift`` need only cover half the longest period expected (6 s covers
+      periods up to 12 s; the paper's oscillations have 2-4 s); a larger one shortens
+      the compared sub-window and adds candidate shifts, so a chaotic twin aligns by
+      chance more easily (at the paper's chaotic point of Fig. 7, ``(v0, T01, T02) =
+      (1.0, 30, 19.62)``, ``max_shift = 0.25`` gives ``O = (0.33, 0.24)``, regular,
+      against ``(1.29, 1.29)`` with the default). The twin's middle part of the window,
+      ``t in [t_transient + tau_max, t_end - tau_max]``, is compared with the nominal
+      at ``t + tau``:
+
+      .. math:: O_i = \min_\tau \max_t |x_i(t + \tau) - \tilde x_i(t)| / A_i,
+
+      one ``tau`` for both oscillators (it minimises :math:`\max_i O_i`), found over
+      the sample shifts and refined to a tenth of a sample by linear interpolation.
+      ``O_i <= D_i`` up to the sampling (``tau = 0`` is a candidate over a
+      sub-window) and the ``1e-3`` preference for small shifts, so the test only
+      removes false positives of the twin test: periodic motion with a phase shift
+      gives ``O_i`` near 0, while for chaotic motion no single shift aligns the twin
+      over the window.
+    - ``metric="set"``: the symmetric Hausdorff distance between the two sampled
+      orbits as *sets* (polylines) in the ``(x_i, x_i' A_i / V_i)`` plane (``V_i`` the
+      nominal's velocity half-range over the window, so the plane is isotropic),
+      divided by ``A_i``. Insensitive to the phase, but a chaotic orbit's projection
+      fills a band that the twin also fills, so it calls many chaotic points
+      regular; and a long-period orbit the window does not close gives false
+      positives. Kept for comparison (see the README).
+
+    **Sensitivity.** The test is blind to the phase drift along the orbit, which in a
+    weakly chaotic flow is where the twin diverges first, so it needs the *transverse*
+    divergence to reach ``alpha A_i`` within the window. On the coarse sections of
+    ``benchmarks/indicators.py`` it calls chaotic every point with a Lyapunov exponent
+    above 0.08 s-1 (15 of 15) but only 12 of the 29 with 0.01 .. 0.08 s-1; e.g. at
+    ``(0.7, 15, 19.62)`` the exact reference gives ``D = (0.89, 0.59)``, a separation
+    growing at 0.059 s-1 and a phase-aligned ``O = (0.17, 0.17)``: weak chaos that the
+    window shows mostly as a phase drift.
+
+    Outputs ``orbit_divergence`` (``O_i``, per oscillator), ``orbit_chaotic``
+    (``O_i > alpha``, the same threshold as the twin test) and ``orbit_phase_shift``
+    (``tau`` [s], per point; NaN for ``metric="set"``).
+    """
+
+    name: ClassVar[str] = "orbit"
+    uses_twin: ClassVar[bool] = True
+    samples: int = eqx.field(default=1201, static=True)
+    max_shift: float = eqx.field(default=0.1, static=True)
+    metric: str = eqx.field(default="shift", static=True)
+
+    def resolve(self, *, t_transient, t_end, dtype):
+        owner = "OrbitTest"
+        samples = integer(owner, "samples", self.samples, 16)
+        if self.metric not in ("shift", "set"):
+            raise ValueError(f"{owner}: `metric` must be 'shift' or 'set', got {self.metric!r}.")
+        ms = number(owner, "max_shift", self.max_shift, allow_zero=True)
+        if not ms < 0.5:
+            raise ValueError(f"{owner}: `max_shift` must lie in [0, 0.5), got {ms!r}.")
+        return OrbitTest(samples=samples, max_shift=ms, metric=self.metric)
+
+    def config(self):
+        return {
+            "orbit_samples": self.samples,
+            "orbit_max_shift": self.max_shift,
+            "orbit_metric": self.metric,
+        }
+
+    def variables(self):
+        return (
+            Variable(
+                "orbit_divergence",
+                {
+                    "long_name": "phase-aware twin divergence min_tau max |x_i(t + tau) - "
+                    "x~_i(t)| / A_i",
+                    "units": "1",
+                },
+                per_oscillator=True,
+            ),
+            Variable(
+                "orbit_chaotic",
+                {
+                    "long_name": "chaotic by the phase-aware twin test (orbit_divergence > alpha)",
+                    "units": "1",
+                    **flags(("regular", "chaotic")),
+                },
+                per_oscillator=True,
+                kind="flag",
+            ),
+            Variable(
+                "orbit_phase_shift",
+                {
+                    "long_name": "phase shift tau of the best alignment, x~(t) ~ x(t + tau)",
+                    "units": "s",
+                },
+                per_oscillator=False,
+            ),
+        )
+
+    def twin_times(self, protocol):
+        """The sample times of the window."""
+        return jnp.linspace(protocol.t_transient, protocol.t_end, self.samples)
+
+    def compute(self, point):
+        """The outputs of one point from the twin solve's samples."""
+        ys_q = point.twin.ys["q"]
+        amplitude = point.amplitude
+        window = point.protocol.t_end - point.protocol.t_transient
+        dtype = ys_q.dtype
+        x = ys_q[:, :, 0::2]
+        if self.metric == "shift":
+            shift_samples = int(self.max_shift * (self.samples - 1))
+            div, s = phase_aligned_divergence(x[:, 0], x[:, 1], amplitude, shift_samples)
+            tau = s * window / (self.samples - 1)
+        else:
+            v = ys_q[:, :, 1::2]
+            vhalf = 0.5 * (jnp.max(v[:, 0], axis=0) - jnp.min(v[:, 0], axis=0))
+            vscale = jnp.where(vhalf > 0, amplitude / jnp.where(vhalf > 0, vhalf, 1), 0)
+            hs = []
+            for i in range(x.shape[-1]):
+                p = jnp.stack([x[:, 0, i], v[:, 0, i] * vscale[i]], axis=-1)
+                q = jnp.stack([x[:, 1, i], v[:, 1, i] * vscale[i]], axis=-1)
+                hs.append(hausdorff_polyline(p, q))
+            div = safe_ratio(jnp.stack(hs), amplitude)
+            tau = jnp.asarray(jnp.nan, dtype)
+        return {
+            "orbit_divergence": div,
+            "orbit_chaotic": div > point.protocol.alpha,
+            "orbit_phase_shift": jnp.asarray(tau, dtype),
+        }

@@ -1,0 +1,23 @@
+"""Results: the CF-style Dataset layout and the resumable chunk store."""
+
+from ._dataset import (
+    REFERENCE as REFERENCE,
+    build_dataset as build_dataset,
+    global_attrs as global_attrs,
+    grid_metadata as grid_metadata,
+    oscillator_coord as oscillator_coord,
+    parameter_coords as parameter_coords,
+    variable_to_json as variable_to_json,
+)
+from ._resume import (
+    StoreStatus as StoreStatus,
+    combine_store as combine_store,
+    run_with_store as run_with_store,
+    store_config as store_config,
+    store_status as store_status,
+)
+from ._store import (
+    ChunkStore as ChunkStore,
+    StoreError as StoreError,
+    StoreIncompleteError as StoreIncompleteError,
+)

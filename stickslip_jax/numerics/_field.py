@@ -1,0 +1,137 @@
+"""The regularised vector field and the sticking projection, for any belt system.
+
+The state of ``C`` copies of a system of ``n`` masses integrated together is a dict
+``{"q": (C, 2n), "stuck": (C, n)}``: ``q = (x_1, x_1', ..., x_n, x_n')`` and ``stuck``
+holds the stick flags as 0./1. floats (their time derivative is zero; they change only
+in the projection). Everything here uses only the methods of
+:class:`~stickslip_jax.models.AbstractBeltSystem`.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Bool, Float
+
+from ..models import AbstractBeltSystem
+
+__all__ = [
+    "Args",
+    "can_hold",
+    "forces_of",
+    "positions",
+    "project",
+    "project_initial",
+    "vector_field",
+    "velocities",
+]
+
+
+class Args(eqx.Module):
+    """Everything the vector field, projection and monitors need (all traced).
+
+    - ``system``: one system, its parameters scalars.
+    - ``band``: the smoothing band [m/s] (see ``Regularisation``).
+    - ``t_window``, ``t_end``: the analysis window [s].
+    - ``escape_radius``: the solve stops once ``|q|`` exceeds it.
+    """
+
+    system: AbstractBeltSystem
+    band: Float[ArrayLike, ""]
+    t_window: Float[ArrayLike, ""]
+    t_end: Float[ArrayLike, ""]
+    escape_radius: Float[ArrayLike, ""]
+
+
+def positions(q: Float[Array, "C 2n"]) -> Float[Array, "C n"]:
+    return q[:, 0::2]
+
+
+def velocities(q: Float[Array, "C 2n"]) -> Float[Array, "C n"]:
+    return q[:, 1::2]
+
+
+def _interleave(x: Float[Array, " n"], v: Float[Array, " n"]) -> Float[Array, " 2n"]:
+    return jnp.stack([x, v], axis=-1).reshape(-1)
+
+
+def point_field(
+    system: AbstractBeltSystem,
+    t: Float[ArrayLike, ""],
+    q: Float[Array, " 2n"],
+    stuck: Float[Array, " n"],
+    band: Float[ArrayLike, ""],
+) -> Float[Array, " 2n"]:
+    """Time derivative of one copy's ``q`` given its stick flags.
+
+    ``stuck[i] = 1`` selects the static law: ``-F_i`` while ``|F_i| <= F_s,i`` (the mass
+    moves with the belt), the kinetic law at break-away ``T_i(0, -sign F_i)`` after
+    (for the paper's law ``(F_i - T0i sign F_i) / m_i``, continuous in ``F_i``); ``0``
+    the kinetic law ``T_i(w_i, clip(w_i / band, -1, 1))``.
+    """
+    x, v = q[0::2], q[1::2]
+    force = system.applied_forces(t, x, v)
+    w = system.belt_velocity() - v
+    # ``w * (1 / band)``, not ``w / band``: the form XLA compiles a division by a
+    # constant band to, so results stay bit for bit those of the published runs.
+    kinetic = system.friction_forces(w, jnp.clip(w * (1 / band), -1.0, 1.0))
+    limit = system.static_limits()
+    # A stuck mass: static friction balances the force while it can; beyond the limit
+    # the mass breaks away against the kinetic law at w = 0+ in the slip direction
+    # (``-sign F``). For a law with T(0+) = F_s (the paper's) this is
+    # ``clip(-F, -F_s, F_s)``, continuous in F; for a static limit above the kinetic
+    # force (Coulomb) the friction drops at break-away, as it should.
+    breakaway = system.friction_forces(jnp.zeros_like(w), -jnp.sign(force))
+    static = jnp.where(jnp.abs(force) <= limit, -force, breakaway)
+    acc = (force + jnp.where(stuck > 0.5, static, kinetic)) / system.masses()
+    return _interleave(v, acc)
+
+
+def vector_field(t, y: dict, args: Args) -> dict:
+    """The regularised field of ``C`` copies (a diffrax ``ODETerm`` vector field)."""
+    dq = jax.vmap(point_field, in_axes=(None, None, 0, 0, None))(
+        args.system, t, y["q"], y["stuck"], args.band
+    )
+    return {"q": dq, "stuck": jnp.zeros_like(y["stuck"])}
+
+
+def forces_of(system: AbstractBeltSystem, t, q: Float[Array, "C 2n"]) -> Float[Array, "C n"]:
+    """The applied forces ``F_i`` of each copy [N]."""
+    return jax.vmap(system.applied_forces, in_axes=(None, 0, 0))(t, positions(q), velocities(q))
+
+
+def can_hold(system: AbstractBeltSystem, force: Float[Array, "C n"]) -> Bool[Array, "C n"]:
+    """Whether static friction can hold each mass against ``force``."""
+    limit = system.static_limits()[None, :]
+    return (jnp.abs(force) <= limit) & (limit > 0)
+
+
+def project(args: Args, t1, y0: dict, y1: dict) -> dict:
+    """The sticking projection applied to the end of a step ``y0 -> y1`` at ``t1``.
+
+    A slipping mass whose relative velocity is inside the band (or changed sign during
+    the step) and whose applied force the static friction can hold becomes stuck, with
+    ``x_i' := v0``. A stuck mass stays stuck until it leaves the band, and is
+    re-projected onto ``x_i' = v0`` while ``|F_i| <= F_s,i``.
+    """
+    system = args.system
+    v0 = system.belt_velocity()
+    w0 = v0 - velocities(y0["q"])
+    v1 = velocities(y1["q"])
+    w1 = v0 - v1
+    hold = can_hold(system, forces_of(system, t1, y1["q"]))
+    in_band = jnp.abs(w1) <= args.band
+    crossed = w0 * w1 < 0
+    was_stuck = y0["stuck"] > 0.5
+    new_stick = ~was_stuck & (in_band | crossed) & hold
+    stay_stuck = was_stuck & in_band
+    stuck = new_stick | stay_stuck
+    snap = new_stick | (stay_stuck & hold)
+    q = y1["q"].at[:, 1::2].set(jnp.where(snap, v0, v1))
+    return {"q": q, "stuck": stuck.astype(y1["stuck"].dtype)}
+
+
+def project_initial(args: Args, t0, y0: dict) -> dict:
+    """Project an initial state: masses at belt speed whose force is held stick."""
+    return project(args, t0, y0, y0)

@@ -1,0 +1,246 @@
+"""Single-trajectory solves inside diffrax: the projected solver and in-loop monitors.
+
+The regularised system (``_field.vector_field``) is integrated by an explicit adaptive
+Runge-Kutta method of diffrax wrapped in :class:`ProjectedSolver`: after every step the
+wrapper projects the state onto the sticking manifold and updates a *monitor*, a small
+accumulator carried in the solver state (diffrax keeps the previous solver state when a
+step is rejected, so only accepted steps are accumulated). The indicators are
+therefore reductions accumulated inside the solver loop: no trajectory is stored and
+memory does not grow with the time horizon.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Any, ClassVar
+
+import diffrax
+import equinox as eqx
+import jax.numpy as jnp
+import jax.tree_util as jtu
+import optimistix as optx
+from jaxtyping import Array, ArrayLike, Float, PyTree
+
+from ._field import Args, project, project_initial, vector_field
+from ._rk import invalidate_fsal, positions_velocities_step, reset_fsal, straight_line_capable
+
+__all__ = [
+    "STATUS_MEANINGS",
+    "AbstractMonitor",
+    "NullMonitor",
+    "ProjectedSolver",
+    "SolveOutput",
+    "solve_copies",
+]
+
+#: Status flags of a solve (CF ``flag_meanings``, values 0..4).
+STATUS_MEANINGS: tuple[str, ...] = (
+    "ok",
+    "max_steps_reached",
+    "nonfinite",
+    "escaped",
+    "solver_error",
+)
+
+
+class AbstractMonitor(eqx.Module):
+    """A reduction accumulated over the accepted steps of a solve.
+
+    ``init`` builds the accumulator from the (projected) initial state; ``update`` folds
+    in one accepted step ``[t0, t1]`` with its start ``y0``, its raw end ``y1_raw``
+    (before the projection) and its projected end ``y1``; ``adjust_state`` may then
+    modify the projected end state (e.g. the renormalisation of a separation in
+    Benettin's method) and returns the accumulator and the state.
+    """
+
+    @abc.abstractmethod
+    def init(self, t0: ArrayLike, y0: dict, args: Args) -> PyTree[Array]:
+        """The accumulator at the start of the solve."""
+
+    @abc.abstractmethod
+    def update(
+        self,
+        acc: PyTree[Array],
+        t0: ArrayLike,
+        t1: ArrayLike,
+        y0: dict,
+        y1_raw: dict,
+        y1: dict,
+        args: Args,
+    ) -> PyTree[Array]:
+        """The accumulator after the step ``[t0, t1]``."""
+
+    @abc.abstractmethod
+    def adjust_state(
+        self, acc: PyTree[Array], t0: ArrayLike, t1: ArrayLike, y1: dict, args: Args
+    ) -> tuple[PyTree[Array], dict]:
+        """``(acc, y1)``, possibly modified; a modified state invalidates the FSAL cache."""
+
+
+class NullMonitor(AbstractMonitor):
+    """Accumulates nothing and changes nothing (used by :func:`~stickslip_jax.simulate`)."""
+
+    def init(self, t0, y0, args):
+        return ()
+
+    def update(self, acc, t0, t1, y0, y1_raw, y1, args):
+        return ()
+
+    def adjust_state(self, acc, t0, t1, y1, args):
+        return acc, y1
+
+
+class ProjectedSolver(diffrax.AbstractAdaptiveSolver):
+    """An explicit adaptive diffrax solver followed by the sticking projection.
+
+    Each step makes one step of ``solver``, projects its end onto the sticking state
+    (see ``_field.project``), invalidates the solver's FSAL cache where the projection
+    changed the state, and folds the step into ``monitor``. Error estimates, order and
+    interpolation are those of ``solver``. For diffrax's explicit Runge-Kutta solvers
+    (``_rk.straight_line_capable``) the step is taken in straight-line code on the
+    positions and velocities alone, the stick flags held over the step (their
+    derivative is zero); any other solver's own ``step`` is used on the whole state.
+    """
+
+    solver: diffrax.AbstractAdaptiveSolver
+    monitor: AbstractMonitor
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+
+    @property
+    def interpolation_cls(self):  # pyright: ignore
+        return self.solver.interpolation_cls
+
+    def order(self, terms):
+        return self.solver.order(terms)
+
+    def error_order(self, terms):
+        return self.solver.error_order(terms)
+
+    def init(self, terms, t0, t1, y0, args):
+        return self.solver.init(terms, t0, t1, y0, args), self.monitor.init(t0, y0, args)
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        inner_state, acc = solver_state
+        if straight_line_capable(self.solver, terms, t0, t1, y0, args):
+            step = positions_velocities_step(
+                self.solver, terms, t0, t1, y0, args, inner_state, made_jump
+            )
+        else:
+            step = self.solver.step(terms, t0, t1, y0, args, inner_state, made_jump)
+        y1_raw, y_error, dense_info, inner_state, result = step
+        y1 = project(args, t1, y0, y1_raw)
+        changed = jnp.any(y1["q"] != y1_raw["q"]) | jnp.any(y1["stuck"] != y1_raw["stuck"])
+        inner_state = reset_fsal(inner_state, changed)
+        acc = self.monitor.update(acc, t0, t1, y0, y1_raw, y1, args)
+        acc, y1_adjusted = self.monitor.adjust_state(acc, t0, t1, y1, args)
+        adjusted = jnp.any(y1_adjusted["q"] != y1["q"]) | jnp.any(
+            y1_adjusted["stuck"] != y1["stuck"]
+        )
+        inner_state = invalidate_fsal(inner_state, adjusted)
+        return y1_adjusted, y_error, dense_info, (inner_state, acc), result
+
+    def func(self, terms, t0, y0, args):
+        return self.solver.func(terms, t0, y0, args)
+
+
+def _q_norm(tree: dict) -> Array:
+    """RMS norm over the continuous state only (the flags carry no error).
+
+    A batch-size limit of bit-for-bit reproducibility lives here: from 4096 values
+    (512 points per batch in the twin solve of the paper's system, 1024 in the nominal
+    one) XLA's CPU backend hands this batched reduction to YNNPACK, whose summation
+    order differs from its own, so step decisions, and through them results, change in
+    the last bits (benchmarks/RESULTS.md, section 0). Writing the sum out instead made
+    odd batch sizes disagree (measured), so the default CPU chunks (128 points) stay
+    below the limit; the XLA flag
+    ``--xla_cpu_experimental_ynn_fusion_type=-LIBRARY_FUSION_TYPE_REDUCE`` removes it.
+    """
+    return optx.rms_norm(tree["q"])
+
+
+def _escaped(t, y, args: Args, **kwargs):
+    q = y["q"]
+    return jnp.any(~jnp.isfinite(q)) | jnp.any(jnp.abs(q) > args.escape_radius)
+
+
+def status_of(result: diffrax.RESULTS, y: dict) -> Array:
+    """The status flag (``STATUS_MEANINGS``) of a solve from its diffrax result."""
+    ok = result == diffrax.RESULTS.successful
+    max_steps = result == diffrax.RESULTS.max_steps_reached
+    event = result == diffrax.RESULTS.event_occurred
+    finite = jnp.all(jnp.isfinite(y["q"]))
+    status = jnp.where(
+        ok,
+        jnp.where(finite, 0, 2),
+        jnp.where(max_steps, 1, jnp.where(event, jnp.where(finite, 3, 2), 4)),
+    )
+    return status.astype(jnp.int8)
+
+
+class SolveOutput(eqx.Module):
+    """Final state, monitor accumulator, status and statistics of one solve.
+
+    ``ys``: the saved states at ``ts`` when the solve was asked for them.
+    """
+
+    y: dict
+    acc: PyTree[Array]
+    status: Array
+    num_accepted_steps: Array
+    ys: Any = None
+
+
+def solve_copies(
+    q0: Float[Array, "C 2n"],
+    args: Args,
+    *,
+    solver: diffrax.AbstractAdaptiveSolver,
+    monitor: AbstractMonitor,
+    rtol: ArrayLike,
+    atol: ArrayLike,
+    max_steps: int,
+    ts: Float[Array, " T"] | None = None,
+) -> SolveOutput:
+    """Integrate ``C`` copies of the regularised system from ``q0`` over ``[0, t_end]``.
+
+    The step-size controller is diffrax's PID controller (integral gains by default) on
+    the RMS norm of ``q``, clipped so that a step ends exactly at ``t_window``. Solver
+    failures never raise: ``status`` holds the flag of ``STATUS_MEANINGS``.
+    """
+    dtype = q0.dtype
+    n = q0.shape[1] // 2
+    t0 = jnp.zeros((), dtype)
+    y0 = project_initial(args, t0, {"q": q0, "stuck": jnp.zeros((q0.shape[0], n), dtype)})
+    controller = diffrax.ClipStepSizeController(
+        diffrax.PIDController(rtol=rtol, atol=atol, norm=_q_norm),
+        step_ts=jnp.reshape(jnp.asarray(args.t_window, dtype), (1,)),
+    )
+    saveat = (
+        diffrax.SaveAt(t1=True, solver_state=True)
+        if ts is None
+        else diffrax.SaveAt(ts=ts, solver_state=True)
+    )
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field),
+        ProjectedSolver(solver, monitor),
+        t0=t0,
+        t1=jnp.asarray(args.t_end, dtype),
+        dt0=None,
+        y0=y0,
+        args=args,
+        saveat=saveat,
+        stepsize_controller=controller,
+        max_steps=max_steps,
+        throw=False,
+        event=diffrax.Event(_escaped),
+    )
+    _, acc = sol.solver_state
+    y_last = jtu.tree_map(lambda a: a[-1], sol.ys)
+    return SolveOutput(
+        y=y_last,
+        acc=acc,
+        status=status_of(sol.result, y_last),
+        num_accepted_steps=sol.stats["num_accepted_steps"],
+        ys=None if ts is None else sol.ys,
+    )

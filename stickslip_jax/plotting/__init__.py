@@ -1,0 +1,72 @@
+"""Plotting of classification maps and trajectories (matplotlib only).
+
+This package reproduces the figures of Awrejcewicz, Dzyubak & Grebogi (2005),
+"Estimation of chaotic and regular (stick-slip and slip-slip) oscillations exhibited by
+coupled oscillators with dry friction", for any number of oscillators (a single mass, the
+paper's two, chains of blocks):
+
+* Figures 3-4 -- domains of chaotic vibration of one oscillator over a two-parameter
+  section, :func:`plot_chaos_map`, and :func:`plot_chaos_congruence` to compare the
+  oscillators directly (which of two is chaotic, or how many of ``n``);
+* Figures 5-6 -- domains of stick-slip / slip-slip motion classified by the maximum stick
+  ("adhesion") time, with crosses where condition (5) holds although
+  ``max dt_st < 0.5``, :func:`plot_stick_class_map`;
+* one-parameter sweeps (e.g. a single mass over ``v0``) as one coloured strip per
+  oscillator, :func:`plot_chaos_strips` and :func:`plot_stick_class_strips`;
+* all of it at once, one column per oscillator (or strips for a 1-D sweep),
+  :func:`plot_classification`;
+* Figures 7-13 -- phase portraits ``x_i`` vs ``x_i'`` with the stick segments highlighted,
+  :func:`plot_phase_portrait`, and plain time histories, :func:`plot_time_series`.
+
+The functions only take :class:`xarray.Dataset` objects (the outputs of ``classify_grid``
+and ``simulate``, whose ``oscillator`` coordinate is ``1..n``) and depend on numpy, xarray
+and matplotlib; no module of this package imports jax or the rest of ``stickslip_jax``.
+Every ``oscillator=`` / ``oscillators=`` argument takes values of the ``oscillator``
+coordinate and raises a ``ValueError`` naming the argument otherwise; multi-panel plots
+show at most the first 4 oscillators unless told which.  Every function accepts an
+existing ``ax`` and otherwise creates a new figure with :func:`matplotlib.pyplot.subplots`;
+it returns a :class:`PlotResult` ``(fig, ax, artists)`` so that callers (and tests) can
+inspect what was drawn.
+
+Colour choices: categorical maps use discrete samples of *cividis* (monotone lightness,
+readable in grey scale and by colour-blind readers; the two-oscillator congruence map adds
+the Okabe-Ito orange and blue, still ordered in lightness); cells whose integration failed
+(``status != 0``) are drawn light grey with a dense cross hatch and are never counted as
+regular, chaotic or in any stick class.  Cells without data (NaN) are left blank.
+Phase portraits draw the orbit thin and dark and the stick segments thick and orange.
+
+Layout: ``_common`` (result type, styles, oscillator selection), ``_grid`` (cells and the
+categorical mesh), ``_maps`` (chaos and stick-class maps), ``_strips`` (the same as strips
+of a 1-D sweep), ``_classification`` (congruence map, summary figure), ``_trajectories``
+(phase portraits, time series).
+"""
+
+from ._classification import (
+    plot_chaos_congruence as plot_chaos_congruence,
+    plot_classification as plot_classification,
+)
+from ._common import PlotResult as PlotResult
+from ._maps import (
+    plot_chaos_map as plot_chaos_map,
+    plot_stick_class_map as plot_stick_class_map,
+)
+from ._strips import (
+    plot_chaos_strips as plot_chaos_strips,
+    plot_stick_class_strips as plot_stick_class_strips,
+)
+from ._trajectories import (
+    plot_phase_portrait as plot_phase_portrait,
+    plot_time_series as plot_time_series,
+)
+
+__all__ = [
+    "PlotResult",
+    "plot_chaos_congruence",
+    "plot_chaos_map",
+    "plot_chaos_strips",
+    "plot_classification",
+    "plot_phase_portrait",
+    "plot_stick_class_map",
+    "plot_stick_class_strips",
+    "plot_time_series",
+]

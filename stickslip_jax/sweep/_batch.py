@@ -1,0 +1,402 @@
+"""Grid -> batch: jitted, vmapped solves over chunks of grid points.
+
+The whole grid is flattened to ``N`` points and cut into chunks of ``chunk_size``
+points (the last one padded by repeating its final point, so every chunk has the same
+shape and the compiled function is reused). A chunk is one call of a ``jax.vmap``-ped
+function under ``eqx.filter_jit`` of ``(values, template, protocol, numerics)``:
+``values`` maps every parameter name of the system to a ``(chunk,)`` array, and each
+lane rebuilds its system from the ``template`` (see
+:func:`~stickslip_jax.sweep.template_of`); parameter values, protocol numbers and
+tolerances are traced, so changing them never recompiles.
+
+``classify_grid`` runs in two passes (:data:`CLASSIFY`), over groups of up to
+``SORT_GROUP_CHUNKS`` chunks per local device: first
+:func:`~stickslip_jax.indicators.nominal_pass` chunk by chunk, then
+:func:`~stickslip_jax.indicators.twin_pass` over the same points **sorted by the
+nominal solve's step count**. A vmapped adaptive solve steps every lane until the
+slowest one finishes, and the twin solve's step count follows the nominal one's
+(correlation 0.98 on the paper's section), so sorted chunks waste fewer lane-steps:
+lane utilisation of the twin pass 0.75 -> 0.83 on the section (benchmarks/RESULTS.md,
+section A). A point's result does not depend on its chunk (see ``CPU_CHUNK_POINTS``),
+so the order changes no result, bit for bit.
+
+With more than one local JAX device, the chunks of a group are shared between all of
+them, each chunk computed whole on the first free device (see ``_devices.py``).
+Streaming the chunks to a store is ``stickslip_jax.io``'s part (:func:`compute_group`
+is its entry point).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Iterator, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..indicators import nominal_pass, twin_pass
+from ..models import with_parameters
+from ..numerics import STATUS_MEANINGS
+from ._devices import batch_runner, default_devices
+from ._progress import Progress, format_counts
+
+__all__ = [
+    "BYTES_PER_POINT",
+    "CLASSIFY",
+    "CPU_CHUNK_POINTS",
+    "FIRST_PASS_SHARE",
+    "SORT_GROUP_CHUNKS",
+    "Outputs",
+    "Sweep",
+    "TwoPassBatch",
+    "chunk_size_for",
+    "chunk_values",
+    "compute_group",
+    "default_max_chunk_points",
+    "groups",
+    "iter_chunks",
+    "nominal_batch",
+    "run_chunks",
+    "status_counts",
+    "twin_batch",
+]
+
+#: Rough device memory per grid point of one chunk (solver state of the two solves,
+#: the vmapped while-loop buffers and the outputs), measured on the CPU with the default
+#: Tsit5 solver; used to turn a memory budget into a chunk size.
+BYTES_PER_POINT: int = 16 * 1024
+
+#: Default cap on the points of one chunk on CPU backends (a chunk runs whole on one
+#: device). A vmapped adaptive solve steps every lane until the slowest one finishes,
+#: so smaller chunks waste fewer lane-steps, down to where the fixed cost of a loop
+#: iteration dominates: on the paper's section (2040 points, 2 cores as 2 XLA CPU
+#: devices, two passes, chunk queue) chunks of 64 / 96 / 128 / 192 points took 4.32 /
+#: 4.24 / 3.99 / 4.13 s (benchmarks/RESULTS.md, caveats; section 0 for the earlier
+#: scheduling). Up to 256 points a point's result is bit for bit independent of its
+#: chunk (see ``_solve._q_norm`` for larger ones). Accelerators want large batches, so
+#: there only the memory budget limits a chunk.
+CPU_CHUNK_POINTS: int = 128
+
+#: Chunks per local device of a group: the chunks of a group are computed together,
+#: each pass shared between the devices, and the points of a two-pass sweep
+#: (:class:`TwoPassBatch`) are sorted over the whole group for its second pass. More
+#: chunks sort better and leave the devices idle less often (every pass of a group
+#: ends when its last chunk does); the group's chunks are stored only once its second
+#: pass is done, so a killed sweep loses at most one group. The section (2040 points,
+#: 16 chunks of 128) is one group; on 2 cores a group of 32 chunks takes about 8 s.
+SORT_GROUP_CHUNKS: int = 16
+
+
+def chunk_size_for(
+    n_points: int,
+    chunk_size: int | None,
+    memory_budget: float,
+    bytes_per_point: int = BYTES_PER_POINT,
+    max_points: int | None = None,
+) -> int:
+    """Points per chunk: ``chunk_size`` when given, else what fits ``memory_budget``
+    (bytes per device: each device computes one chunk at a time).
+
+    ``max_points`` caps the default (``None``: :func:`default_max_chunk_points`), and so
+    does an equal share of the points between the devices
+    (:func:`~stickslip_jax._sharding.default_devices`), so that a small grid still
+    keeps every device busy; neither applies to an explicit ``chunk_size``.
+    """
+    if chunk_size is not None:
+        if not (
+            isinstance(chunk_size, int | np.integer)
+            and not isinstance(chunk_size, bool)
+            and chunk_size > 0
+        ):
+            raise ValueError(f"`chunk_size` must be a positive integer, got {chunk_size!r}.")
+        return int(min(chunk_size, n_points))
+    if not (math.isfinite(memory_budget) and memory_budget > 0):
+        raise ValueError(
+            f"`memory_budget` must be a positive number of bytes, got {memory_budget!r}."
+        )
+    fit = max(1, int(memory_budget // bytes_per_point))
+    cap = default_max_chunk_points() if max_points is None else max_points
+    share = -(-n_points // len(default_devices()))
+    return int(min(fit, n_points, cap, share))
+
+
+def default_max_chunk_points() -> int:
+    """The default cap of a chunk: ``CPU_CHUNK_POINTS`` on CPU backends (a chunk runs
+    whole on one device), no cap on accelerators (GPU, TPU)."""
+    if jax.default_backend() == "cpu":
+        return CPU_CHUNK_POINTS
+    return 2**62
+
+
+@eqx.filter_jit
+def nominal_batch(values: dict, template, protocol, numerics) -> dict:
+    """``nominal_pass`` vmapped over the ``(chunk,)`` parameter ``values``."""
+
+    def one(v):
+        return nominal_pass(with_parameters(template, v), protocol, numerics)
+
+    return jax.vmap(one)(values)
+
+
+@eqx.filter_jit
+def twin_batch(inputs: tuple[dict, dict], template, protocol, numerics) -> dict:
+    """``twin_pass`` vmapped over ``inputs = (values, nominal)``, ``nominal`` being the
+    outputs of :func:`nominal_batch` for the same points."""
+
+    def one(v, nominal):
+        return twin_pass(with_parameters(template, v), nominal, protocol, numerics)
+
+    return jax.vmap(one)(*inputs)
+
+
+@dataclasses.dataclass(frozen=True)
+class TwoPassBatch:
+    """A sweep in two passes over the same points, the second ordered by the first.
+
+    - ``first``: ``(values, template, protocol, numerics) -> outputs`` (leading axis
+      the batch).
+    - ``second``: ``((values, first_outputs), template, protocol, numerics) -> outputs``.
+    - ``order_by``: the output of ``first`` (an integer cost, e.g. step counts) by
+      which the points of a group of chunks are sorted before the second pass.
+    """
+
+    first: Callable
+    second: Callable
+    order_by: str
+
+
+#: ``classify_grid``'s sweep: :func:`nominal_batch`, then :func:`twin_batch` ordered by
+#: the nominal solve's accepted steps. Same results as ``classify_point`` vmapped.
+CLASSIFY = TwoPassBatch(nominal_batch, twin_batch, "n_steps")
+
+
+def iter_chunks(n_points: int, chunk_size: int) -> Iterator[tuple[int, int]]:
+    """``(start, stop)`` of each chunk of ``range(n_points)``."""
+    for start in range(0, n_points, chunk_size):
+        yield start, min(start + chunk_size, n_points)
+
+
+def chunk_values(points: dict[str, np.ndarray], start: int, stop: int, size: int, dtype) -> dict:
+    """The parameter values of one chunk, each padded to ``size`` points."""
+    return {
+        name: jnp.asarray(_pad(np.asarray(v[start:stop]), size), dtype=dtype)
+        for name, v in points.items()
+    }
+
+
+class Outputs:
+    """The flat ``(N, ...)`` outputs, filled chunk by chunk, and the status counts.
+
+    ``put`` raises ``error`` (a ``ValueError`` subclass) naming ``where`` when a piece
+    does not fit the outputs so far (e.g. a damaged store chunk).
+    """
+
+    def __init__(self, n_points: int, error: type[ValueError] = ValueError):
+        self.n_points = n_points
+        self.error = error
+        self.arrays: dict[str, np.ndarray] | None = None
+        self.counts = dict.fromkeys(STATUS_MEANINGS, 0)
+
+    def put(self, start: int, piece: dict[str, np.ndarray], where: str) -> None:
+        if self.arrays is None:
+            self.arrays = {
+                k: np.empty((self.n_points, *np.shape(a)[1:]), np.asarray(a).dtype)
+                for k, a in piece.items()
+            }
+        if set(piece) != set(self.arrays):
+            raise self.error(
+                f"{where} holds the outputs {sorted(piece)}, expected {sorted(self.arrays)}."
+            )
+        for k, a in piece.items():
+            a = np.asarray(a)
+            target = self.arrays[k]
+            if a.dtype != target.dtype or a.shape[1:] != target.shape[1:]:
+                raise self.error(
+                    f"{where}: output {k!r} is {a.dtype}{list(a.shape[1:])}, expected "
+                    f"{target.dtype}{list(target.shape[1:])}."
+                )
+            target[start : start + len(a)] = a
+        if "status" in piece:
+            for name, c in status_counts(piece["status"]).items():
+                self.counts[name] += c
+
+
+def status_counts(status) -> dict[str, int]:
+    """Points per status flag (``STATUS_MEANINGS``)."""
+    codes = np.bincount(np.asarray(status, np.int64), minlength=len(STATUS_MEANINGS))
+    return {STATUS_MEANINGS[c]: int(v) for c, v in enumerate(codes[: len(STATUS_MEANINGS)])}
+
+
+def _pad(a: np.ndarray, size: int) -> np.ndarray:
+    """``a`` padded along its first axis to ``size`` by repeating its last row."""
+    n = len(a)
+    return a if n >= size else np.concatenate([a, np.repeat(a[-1:], size - n, axis=0)])
+
+
+def groups(chunks: list, size: int) -> Iterator[list]:
+    """``chunks`` in consecutive groups of ``size``."""
+    for i in range(0, len(chunks), size):
+        yield chunks[i : i + size]
+
+
+def _concat(pieces: list[dict]) -> dict[str, np.ndarray]:
+    return {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
+
+
+def _map_chunks(runner, points, bounds, chunk_size, context, dtype, extra=None, on_batch=None):
+    """The outputs of ``runner`` over the chunks ``bounds`` of ``points``, concatenated;
+    with ``extra`` (a dict of NumPy arrays over the same points) each chunk's batch is
+    ``(values, extra chunk)``. The chunks are handed out to the devices in the order
+    given; the result is in the order of the points. ``on_batch(k)``: chunk
+    ``bounds[k]`` is done."""
+    batches = []
+    for s, e in bounds:
+        values = chunk_values(points, s, e, chunk_size, dtype)
+        if extra is not None:
+            values = (values, {k: _pad(v[s:e], chunk_size) for k, v in extra.items()})
+        batches.append(values)
+    outs = runner.map(batches, context, on_batch=on_batch)
+    by_start = sorted(zip(bounds, outs, strict=True), key=lambda x: x[0][0])
+    return _concat([{k: v[: e - s] for k, v in o.items()} for (s, e), o in by_start])
+
+
+#: Share of a point's work counted when its first pass of two is done (progress only).
+#: An estimate: on the section a nominal solve takes 2669 steps of one copy, a twin
+#: solve 3249 steps of two.
+FIRST_PASS_SHARE: float = 0.4
+
+
+class _GroupProgress:
+    """Reports a group's work to ``report(n)`` as its chunks finish, in points: a chunk
+    of ``m`` points of the first pass of two counts ``int(FIRST_PASS_SHARE * m)``, the
+    second pass the rest, so that the reports of a group add up to its points."""
+
+    def __init__(self, report, n_points: int):
+        self.report, self.n, self.sent = report, n_points, 0
+
+    def __call__(self, bounds, share: float, last_pass: bool):
+        if self.report is None:
+            return None
+        pending = len(bounds)
+
+        def on_batch(k):
+            nonlocal pending
+            pending -= 1
+            s, e = bounds[k]
+            if last_pass and pending == 0:
+                m = self.n - self.sent
+            else:
+                m = min(int(share * (e - s)), self.n - self.sent)
+            self.sent += m
+            if m:
+                self.report(m)
+
+        return on_batch
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """A sweep's compiled functions bound to devices, and how to run a group of chunks.
+
+    - ``fn``: a batch function ``(values, *context) -> outputs`` or a
+      :class:`TwoPassBatch`; ``context``: ``(template, protocol, numerics)``.
+    - ``chunk_size``, ``dtype``; ``devices`` (default
+      :func:`~stickslip_jax.sweep.default_devices`).
+    """
+
+    fn: Callable | TwoPassBatch
+    context: tuple
+    chunk_size: int
+    dtype: np.dtype
+    devices: Sequence[jax.Device] | None = None
+
+    @property
+    def runners(self):
+        fns = (self.fn.first, self.fn.second) if isinstance(self.fn, TwoPassBatch) else (self.fn,)
+        return tuple(batch_runner(f, self.devices) for f in fns)
+
+    @property
+    def group_chunks(self) -> int:
+        """Chunks per group: ``SORT_GROUP_CHUNKS`` per device."""
+        return SORT_GROUP_CHUNKS * self.runners[0].n_devices
+
+
+def compute_group(sweep: Sweep, points, bounds, report=None) -> list[dict]:
+    """The outputs of the chunks ``bounds`` (a list of ``(start, stop)``), one dict each.
+
+    A single-pass ``fn`` computes each chunk; a :class:`TwoPassBatch` runs its first
+    pass over the chunks, sorts all their points by ``order_by`` (a stable sort) and
+    runs the second pass over the sorted points in chunks of ``chunk_size``, the most
+    expensive chunk first (so that on several devices the last chunks to start are
+    the cheap ones). ``report(n)``: ``n`` more points' worth of work is done (the
+    calls of a group add up to its points; see ``FIRST_PASS_SHARE``).
+    """
+    fn, chunk_size = sweep.fn, sweep.chunk_size
+    index = np.concatenate([np.arange(s, e) for s, e in bounds])
+    sub = {k: np.asarray(v)[index] for k, v in points.items()}
+    n = len(index)
+    local = list(iter_chunks(n, chunk_size))
+    progress = _GroupProgress(report, n)
+
+    def run(runner, pts, chunks, share, last_pass, extra=None):
+        on_batch = progress(chunks, share, last_pass=last_pass)
+        return _map_chunks(
+            runner, pts, chunks, chunk_size, sweep.context, sweep.dtype, extra, on_batch
+        )
+
+    if not isinstance(fn, TwoPassBatch):
+        (runner,) = sweep.runners
+        out = run(runner, sub, local, 1.0, last_pass=True)
+    else:
+        first_runner, second_runner = sweep.runners
+        first = run(first_runner, sub, local, FIRST_PASS_SHARE, last_pass=False)
+        order = np.argsort(first[fn.order_by], kind="stable")
+        sub = {k: v[order] for k, v in sub.items()}
+        first = {k: v[order] for k, v in first.items()}
+        # The most expensive chunk first.
+        second = run(
+            second_runner, sub, local[::-1], 1.0 - FIRST_PASS_SHARE, last_pass=True, extra=first
+        )
+        out = {}
+        for k, v in second.items():
+            out[k] = np.empty_like(v)
+            out[k][order] = v
+    pieces, at = [], 0
+    for s, e in bounds:
+        pieces.append({k: v[at : at + e - s] for k, v in out.items()})
+        at += e - s
+    return pieces
+
+
+def run_chunks(
+    sweep: Sweep,
+    points: dict[str, np.ndarray],
+    *,
+    on_chunk: Callable[[int, int], None] | None = None,
+) -> dict[str, np.ndarray]:
+    """Run ``sweep`` over all ``points`` chunk by chunk, in groups of
+    ``sweep.group_chunks``; the outputs concatenated as NumPy arrays.
+
+    ``on_chunk(n, total)`` is called as work finishes, ``n`` points' worth at a time
+    (per chunk of each pass, see ``FIRST_PASS_SHARE``; the calls add up to the points);
+    a :class:`~stickslip_jax.sweep.Progress` also gets ``finish``.
+    """
+    n_points = len(next(iter(points.values())))
+
+    def report(m):
+        if on_chunk is not None:
+            on_chunk(m, n_points)
+
+    outputs = Outputs(n_points)
+    for group in groups(list(iter_chunks(n_points, sweep.chunk_size)), sweep.group_chunks):
+        for (start, _), piece in zip(
+            group, compute_group(sweep, points, group, report), strict=True
+        ):
+            outputs.put(start, piece, "chunk")
+    if isinstance(on_chunk, Progress) and "status" in (outputs.arrays or {}):
+        on_chunk.finish(f"{n_points} points: {format_counts(outputs.counts)}")
+    assert outputs.arrays is not None
+    return outputs.arrays
