@@ -1,10 +1,13 @@
-"""Shared helpers of the benchmark scripts: machine record, timers, peak RSS, tables.
+"""Shared helpers of the benchmark scripts: machine record, timers, peak RSS, tables, and
+the sweep context of ``classify_grid`` for the scripts that drive its engine directly.
 
-Not part of the library; imported by the scripts in this folder as ``_common``.
+Not part of the library; imported by the scripts in this folder as ``_common``. It
+imports no JAX at module level (the scipy and C scripts run without it).
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import platform
@@ -209,3 +212,65 @@ def save_json(path: str | os.PathLike | None, payload: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(payload, indent=2, default=float))
     print(f"results written to {path}")
+
+
+# --------------------------------------------------------------------------------------
+# classify_grid's engine, for the scripts that time or instrument it directly
+# --------------------------------------------------------------------------------------
+
+
+def sweep_context(
+    system=None,
+    *,
+    dtype="float64",
+    solver=None,
+    indicators=("twin",),
+    **protocol,
+) -> tuple:
+    """``(template, protocol, numerics)`` as ``classify_grid`` builds them for ``system``
+    (default the paper's ``TwoMassBelt``): ``protocol`` holds ``Protocol`` keywords
+    (``t_end``, ``t_transient``, ...), the numerics are the defaults of ``dtype``
+    (optionally another ``solver``). The context of ``stickslip_jax.sweep.Sweep``; call
+    it inside ``jax.enable_x64(dtype == float64)``, as the sweep must run."""
+    import numpy as np
+
+    from stickslip_jax import models
+    from stickslip_jax.indicators import CORE_VARIABLES, resolve_indicators
+    from stickslip_jax.numerics import Numerics, Protocol, resolve_numerics, resolve_protocol
+    from stickslip_jax.sweep import template_of
+
+    system = models.TwoMassBelt() if system is None else system
+    dt = np.dtype(dtype)
+    prot = Protocol(**protocol)
+    resolved = resolve_indicators(
+        indicators,
+        t_transient=prot.t_transient,
+        t_end=prot.t_end,
+        dtype=dt,
+        reserved=[v.name for v in CORE_VARIABLES],
+    )
+    numerics = resolve_numerics(Numerics(solver=solver, dtype=dt.name), resolved)
+    return template_of(system), resolve_protocol(prot, system, dt), numerics
+
+
+@functools.cache
+def classify_batch():
+    """The one-pass batch function (the library's ``classify_batch`` before the models
+    redesign): ``classify_point`` vmapped over a chunk's parameter ``values`` in one
+    jitted function, ``(values, template, protocol, numerics) -> outputs``; same results
+    as the library's two passes. Built on first use (one object, so its compilations
+    and ``batch_runner`` are cached)."""
+    import equinox as eqx
+    import jax
+
+    from stickslip_jax.indicators import classify_point
+    from stickslip_jax.models import with_parameters
+
+    @eqx.filter_jit
+    def classify_batch(values, template, protocol, numerics):
+        def one(v):
+            return classify_point(with_parameters(template, v), protocol, numerics)
+
+        return jax.vmap(one)(values)
+
+    return classify_batch

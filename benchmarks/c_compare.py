@@ -98,8 +98,8 @@ def run_c(exe, out_name: str, *, reps: int, threads: int = 1, extra=()) -> dict:
 
 
 def _stick_class(count, longest):
-    """``_indicators.classify_point``'s stick class from the count and longest interval."""
-    from stickslip_jax._indicators import STICK_CLASS_EDGES
+    """``indicators.classify_point``'s stick class from the count and longest interval."""
+    from stickslip_jax.indicators import STICK_CLASS_EDGES
 
     longest = np.nan_to_num(np.asarray(longest, dtype=np.float64), nan=-1.0)
     cls = 1 + sum((longest >= e).astype(int) for e in STICK_CLASS_EDGES)

@@ -2,7 +2,7 @@
 
 For regular points of the paper, compares ``classify_grid``'s amplitudes ``A_i`` and
 longest stick times ``max dt_st,i`` with the independent exact event-driven reference
-(``tests/reference.py``), while the smoothing band shrinks (at tight tolerances) and
+(``stickslip_jax.testing``), while the smoothing band shrinks (at tight tolerances) and
 while the tolerances shrink (at the default band). Prints Markdown tables.
 
 Usage: ``python benchmarks/convergence.py [--quick]``.
@@ -11,17 +11,12 @@ Usage: ``python benchmarks/convergence.py [--quick]``.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-import reference
-
 import stickslip_jax as ss
+from stickslip_jax import testing as reference
 
 POINTS = [(2.5, 30.0, 19.62), (1.5, 0.5, 19.62), (1.4, 29.43, 40.0)]
 

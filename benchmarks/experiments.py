@@ -172,44 +172,22 @@ def two_device_child(quick: bool, reps: int) -> None:
     import jax
 
     import stickslip_jax as ss
-    from stickslip_jax import _batch, _grid, _options
+    from stickslip_jax import models
+    from stickslip_jax.sweep import chunk_values, make_grid
 
     devs = jax.devices("cpu")
     v0, t01 = subset_axes(quick)
-    grid = _grid.make_grid(
-        {
-            "v0": v0,
-            "T01": t01,
-            "T02": ss.PAPER_SECTION_T02,
-            **{k: v for k, v in ss.DEFAULT_PARAMETERS.items() if k not in ("v0", "T01", "T02")},
-        }
-    )
+    grid = make_grid(models.TwoMassBelt(), {"v0": v0, "T01": t01, "T02": ss.PAPER_SECTION_T02})
     dt = np.dtype("float64")
     n = grid.size
     half = (n + 1) // 2
     t_end, t_tr = (30.0, 15.0) if quick else (120.0, 60.0)
+    classify_batch = C.classify_batch()
     with jax.enable_x64(True):
-        protocol = _options.make_protocol(
-            y0=ss.DEFAULT_Y0,
-            t_end=t_end,
-            t_transient=t_tr,
-            alpha=1 / 3,
-            delta=0.1,
-            perturbation=0.005,
-            dtype=dt,
-        )
-        numerics = _options.make_numerics(
-            solver=None,
-            rtol=None,
-            atol=None,
-            max_steps=_options.DEFAULT_MAX_STEPS,
-            regularisation=None,
-            escape_radius=1e6,
-            dtype=dt,
-        )
+        context = C.sweep_context(dtype=dt, t_end=t_end, t_transient=t_tr)
         chunks = [
-            _batch.chunk_params(grid.points, 0, half, half, dt),
-            _batch.chunk_params(grid.points, half, n, half, dt),
+            chunk_values(grid.points, 0, half, half, dt),
+            chunk_values(grid.points, half, n, half, dt),
         ]
 
         def put(tree, d):  # arrays only: Python scalars stay static for filter_jit
@@ -219,15 +197,14 @@ def two_device_child(quick: bool, reps: int) -> None:
 
         devs2 = [devs[k % len(devs)] for k in range(2)]
         placed = [
-            (put(ch, d), put(protocol, d), put(numerics, d))
-            for ch, d in zip(chunks, devs2, strict=True)
+            (put(ch, d), *(put(c, d) for c in context)) for ch, d in zip(chunks, devs2, strict=True)
         ]
 
         def sequential():
-            return [jax.block_until_ready(_batch.classify_batch(*p)) for p in placed]
+            return [jax.block_until_ready(classify_batch(*p)) for p in placed]
 
         def concurrent():
-            return jax.block_until_ready([_batch.classify_batch(*p) for p in placed])
+            return jax.block_until_ready([classify_batch(*p) for p in placed])
 
         t0 = time.perf_counter()
         concurrent()  # compile on both devices

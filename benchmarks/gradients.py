@@ -13,7 +13,7 @@ time), and the ratio to the forward solve:
 - ``vmap(jacfwd 1)`` over ``--batch`` points (per point).
 
 ``--accuracy`` also prints the validation tables (a few minutes): the central finite
-differences of the exact event-driven reference (``tests/reference.py``) for several
+differences of the exact event-driven reference (``stickslip_jax.testing``) for several
 steps h at the regular points of Figures 9, 10 and 11a (the plateau), the relative
 error of ``jacfwd`` at the defaults against the plateau value, and the convergence of
 the largest error in ``smoothing`` and ``rtol``.
@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import subprocess
-import sys
 
 import jax
 import jax.numpy as jnp
@@ -40,9 +39,7 @@ jax.config.update("jax_enable_x64", True)
 from _common import REPO, machine_info, print_info, repeat, save_json, table, timed  # noqa: E402
 
 import stickslip_jax as ss  # noqa: E402
-
-sys.path.insert(0, str(REPO / "tests"))
-import reference as R  # noqa: E402
+from stickslip_jax import testing as R  # noqa: E402
 
 NAMES = ss.PARAMETER_NAMES
 POINTS = {

@@ -36,32 +36,14 @@ POINT = {"v0": 2.5, "T01": 30.0, "T02": 19.62}
 
 
 def setup(t_end: float, dtype="float64"):
+    """``(dtype, context)``: the sweep context ``(template, protocol, numerics)`` of
+    ``classify_grid`` at this horizon (the paper's system, default numerics)."""
     import jax
-
-    import stickslip_jax as ss
-    from stickslip_jax import _options
 
     dt = np.dtype(dtype)
     with jax.enable_x64(dt == np.float64):
-        protocol = _options.make_protocol(
-            y0=ss.DEFAULT_Y0,
-            t_end=t_end,
-            t_transient=t_end / 2,
-            alpha=1 / 3,
-            delta=0.1,
-            perturbation=0.005,
-            dtype=dt,
-        )
-        numerics = _options.make_numerics(
-            solver=None,
-            rtol=None,
-            atol=None,
-            max_steps=_options.DEFAULT_MAX_STEPS,
-            regularisation=None,
-            escape_radius=1e6,
-            dtype=dt,
-        )
-    return dt, protocol, numerics
+        context = C.sweep_context(dtype=dt, t_end=t_end, t_transient=t_end / 2)
+    return dt, context
 
 
 def points(n: int) -> dict[str, np.ndarray]:
@@ -70,12 +52,14 @@ def points(n: int) -> dict[str, np.ndarray]:
     return {k: np.full(n, POINT.get(k, v)) for k, v in ss.DEFAULT_PARAMETERS.items()}
 
 
-def solve_statistics(dt, protocol, numerics) -> list[dict[str, int]]:
+def solve_statistics(dt, context) -> list[dict[str, int]]:
     """diffrax step statistics of the two solves of POINT (unbatched, eager)."""
     import diffrax
     import jax
 
-    from stickslip_jax import _batch, _indicators
+    from stickslip_jax.indicators import classify_point
+    from stickslip_jax.models import with_parameters
+    from stickslip_jax.sweep import chunk_values
 
     stats = []
     original = diffrax.diffeqsolve
@@ -88,22 +72,22 @@ def solve_statistics(dt, protocol, numerics) -> list[dict[str, int]]:
     diffrax.diffeqsolve = recording
     try:
         with jax.enable_x64(dt == np.float64):
-            params = _batch.chunk_params(points(1), 0, 1, 1, dt)
-            params = jax.tree_util.tree_map(lambda a: a[0], params)
-            _indicators.classify_point(params, protocol, numerics)
+            values = {k: v[0] for k, v in chunk_values(points(1), 0, 1, 1, dt).items()}
+            template, protocol, numerics = context
+            classify_point(with_parameters(template, values), protocol, numerics)
     finally:
         diffrax.diffeqsolve = original
     return stats
 
 
-def time_lanes(n: int, dt, protocol, numerics, reps: int):
+def time_lanes(n: int, dt, context, reps: int):
     import jax
 
-    from stickslip_jax import _batch
+    from stickslip_jax.sweep import CLASSIFY, Sweep, run_chunks
 
     with jax.enable_x64(dt == np.float64):
         pts = points(n)
-        run = lambda: _batch.run_chunks(pts, protocol, numerics, chunk_size=n, dtype=dt)
+        run = lambda: run_chunks(Sweep(CLASSIFY, context, n, dt), pts)
         _, first, _ = C.timed(run)
         out, t = C.repeat(run, reps)
     return first, t, out
@@ -192,14 +176,16 @@ def hlo_loop_summary(hlo: str) -> list[dict]:
     return out
 
 
-def hlo_text(n: int, dt, protocol, numerics) -> str:
+def hlo_text(n: int, dt, context) -> str:
+    """The compiled HLO of the one-pass batch (``_common.classify_batch``: nominal and
+    twin solve in one function, so both solver loops are in its entry computation)."""
     import jax
 
-    from stickslip_jax import _batch
+    from stickslip_jax.sweep import chunk_values
 
     with jax.enable_x64(dt == np.float64):
-        params = _batch.chunk_params(points(n), 0, n, n, dt)
-        return _batch.classify_batch.lower(params, protocol, numerics).compile().compiled.as_text()
+        values = chunk_values(points(n), 0, n, n, dt)
+        return C.classify_batch().lower(values, *context).compile().compiled.as_text()
 
 
 def _category(name: str) -> str:
@@ -224,7 +210,7 @@ def _category(name: str) -> str:
     return "other fusions (vector field, controller, monitors)"
 
 
-def trace_profile(n: int, dt, protocol, numerics, trace_dir) -> dict:
+def trace_profile(n: int, dt, context, trace_dir) -> dict:
     """Per-kernel self time of one steady run of ``n`` identical lanes (JAX profiler).
 
     XLA's CPU runtime records one event per executed thunk (fusion, copy, while, ...);
@@ -241,11 +227,11 @@ def trace_profile(n: int, dt, protocol, numerics, trace_dir) -> dict:
 
     import jax
 
-    from stickslip_jax import _batch
+    from stickslip_jax.sweep import CLASSIFY, Sweep, run_chunks
 
     with jax.enable_x64(dt == np.float64):
         pts = points(n)
-        run = lambda: _batch.run_chunks(pts, protocol, numerics, chunk_size=n, dtype=dt)
+        run = lambda: run_chunks(Sweep(CLASSIFY, context, n, dt), pts)
         run()
         _, w_plain, _ = C.timed(run)
         with jax.profiler.trace(str(trace_dir)):
@@ -379,15 +365,15 @@ def main(argv=None):
         benchmark="profile_step", dtype=args.dtype, point=POINT, t_end=t_end, t_transient=t_end / 2
     )
     C.print_info(info)
-    dt, protocol, numerics = setup(t_end, args.dtype)
-    stats = solve_statistics(dt, protocol, numerics)
+    dt, context = setup(t_end, args.dtype)
+    stats = solve_statistics(dt, context)
     iters = sum(s["num_steps"] for s in stats)
     print("diffrax statistics of the two solves (nominal, nominal+twin):", stats)
     print(f"loop iterations per chunk (identical lanes): {iters}\n")
 
     rows, recs = [], []
     for n in lanes:
-        first, t, out = time_lanes(n, dt, protocol, numerics, args.reps)
+        first, t, out = time_lanes(n, dt, context, args.reps)
         per_iter = t.median / iters
         recs.append(
             {
@@ -461,7 +447,7 @@ def main(argv=None):
             ],
         ]
     try:
-        loops = hlo_loop_summary(hlo_text(lanes[0], dt, protocol, numerics))
+        loops = hlo_loop_summary(hlo_text(lanes[0], dt, context))
         for k, lp in enumerate(loops):
             nested = ", ".join(f"{d['kind']} of {d['kernels']} kernels" for d in lp["nested"])
             summary.append(
@@ -478,7 +464,7 @@ def main(argv=None):
     print(C.table(["quantity", "value"], summary))
     prof = None
     if args.trace:
-        prof = trace_profile(args.trace, dt, protocol, numerics, C.BUILD / "profile_trace")
+        prof = trace_profile(args.trace, dt, context, C.BUILD / "profile_trace")
         total = prof["recorded_self_time_s"]
         print()
         print(

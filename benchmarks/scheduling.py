@@ -7,19 +7,25 @@ the machine's drift affects all variants alike):
 1. ``split, one pass``: the library before `5a62873`: every chunk of ``2 x 128``
    points split across the devices with ``jax.shard_map`` (each device its own while
    loop, both waiting for the slower one at the end of the chunk), nominal and twin
-   solve in one jitted function (``_batch.classify_batch``).
+   solve in one jitted function (``classify_batch``, the library's before the models
+   redesign; rebuilt in ``_common.classify_batch``).
 2. ``queue, one pass``: the same function, chunks of 128 handed to the first free device
-   (``_sharding.BatchRunner.map``).
+   (``stickslip_jax.sweep.BatchRunner.map``).
 3. ``queue, two passes unsorted``: ``nominal_batch`` then ``twin_batch`` in groups as
    the library, the twin solves in grid order (sorted by a key that is zero).
-4. ``queue, two passes sorted``: the library (``_batch.CLASSIFY``): the twin solves of a
+4. ``queue, two passes sorted``: the library (``sweep.CLASSIFY``): the twin solves of a
    group of 16 chunks sorted by the nominal step count.
+5. ``per-device pipelines``: each device runs both passes of its own share of the chunks
+   (``sweep.compute_group`` bound to one device).
 
 Every variant's outputs are checked bit for bit against variant 1. Run with
 ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` for both cores (how the main job
 runs); on one device variant 1 is the plain chunk loop (chunks of 128).
 
     XLA_FLAGS=--xla_force_host_platform_device_count=2 python benchmarks/scheduling.py
+
+``--quick``: the 8 x 8 sample of ``section.py --quick`` (t_end = 30) in chunks of 16,
+one repetition: a smoke run, not a benchmark.
 """
 
 from __future__ import annotations
@@ -43,12 +49,11 @@ def _split_runner(fn, devices):
     sharding = NamedSharding(mesh, PartitionSpec("batch"))
 
     @eqx.filter_jit
-    def sharded(params, protocol, numerics):
-        dynamic, static = eqx.partition((protocol, numerics), eqx.is_array)
+    def sharded(values, *context):
+        dynamic, static = eqx.partition(context, eqx.is_array)
 
-        def local(p, d):
-            pr, nu = eqx.combine(d, static)
-            return fn(p, pr, nu)
+        def local(v, d):
+            return fn(v, *eqx.combine(d, static))
 
         return jax.shard_map(
             local,
@@ -56,7 +61,7 @@ def _split_runner(fn, devices):
             in_specs=(PartitionSpec("batch"), PartitionSpec()),
             out_specs=PartitionSpec("batch"),
             check_vma=False,
-        )(params, dynamic)
+        )(values, dynamic)
 
     return sharded, sharding
 
@@ -64,74 +69,74 @@ def _split_runner(fn, devices):
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--reps", type=int, default=5)
-    p.add_argument("--chunk", type=int, default=128, help="points per device-chunk")
+    p.add_argument("--chunk", type=int, default=None, help="points per device-chunk (128)")
+    p.add_argument("--quick", action="store_true", help="8 x 8 sample, 1 rep (smoke run)")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
+    if args.chunk is None:
+        args.chunk = 16 if args.quick else 128
+    if args.quick:
+        args.reps = 1
 
     import equinox as eqx
     import jax
     import jax.numpy as jnp
 
-    from stickslip_jax import _batch
+    from stickslip_jax import sweep
 
     jax.config.update("jax_enable_x64", True)
     dt = np.dtype("float64")
     devices = jax.local_devices()
     nd = len(devices)
     # The section, protocol and numerics exactly as section.py builds them.
-    eng = Engine(quick=False)
+    eng = Engine(quick=args.quick)
     pts, n = eng.grid.points, eng.grid.size
-    protocol, numerics = eng.protocol, eng.numerics
+    context = eng.context
     info = C.machine_info(
-        benchmark="scheduling", grid=f"section ({n} points)", devices=nd, chunk=args.chunk
+        benchmark="scheduling",
+        grid=f"{'quick sample of the ' if args.quick else ''}section ({n} points)",
+        devices=nd,
+        chunk=args.chunk,
     )
     C.print_info(info)
 
-    split_fn, split_sharding = _split_runner(_batch.classify_batch, devices)
+    classify_batch = C.classify_batch()
+    split_fn, split_sharding = _split_runner(classify_batch, devices)
 
     def split_one_pass():
         size = args.chunk * nd
         out = []
-        for s, e in _batch.iter_chunks(n, size):
-            prm = _batch.chunk_params(pts, s, e, size, dt)
+        for s, e in sweep.iter_chunks(n, size):
+            values = sweep.chunk_values(pts, s, e, size, dt)
             if nd > 1:
-                prm = jax.device_put(prm, split_sharding)
-                o = split_fn(prm, protocol, numerics)
+                values = jax.device_put(values, split_sharding)
+                o = split_fn(values, *context)
             else:
-                o = _batch.classify_batch(prm, protocol, numerics)
+                o = classify_batch(values, *context)
             out.append({k: np.asarray(v)[: e - s] for k, v in o.items()})
         return {k: np.concatenate([o[k] for o in out]) for k in out[0]}
 
     def library(fn):
         def run():
-            return _batch.run_chunks(
-                pts, protocol, numerics, chunk_size=args.chunk, dtype=dt, fn=fn
-            )
+            return sweep.run_chunks(eng.sweep(args.chunk, fn), pts)
 
         return run
 
     @eqx.filter_jit
-    def nominal_unsorted(params, protocol, numerics):
-        out = _batch.nominal_batch(params, protocol, numerics)
+    def nominal_unsorted(values, *context):
+        out = sweep.nominal_batch(values, *context)
         return {**out, "zero": jnp.zeros_like(out["n_steps"])}
 
     def per_device_pipelines():
         import threading
 
-        from stickslip_jax._sharding import batch_runner
-
-        bounds = list(_batch.iter_chunks(n, args.chunk))
+        bounds = list(sweep.iter_chunks(n, args.chunk))
         results = {}
 
         def work(i, d):
             with jax.enable_x64(True):
-                runners = tuple(
-                    batch_runner(f, (d,)) for f in (_batch.nominal_batch, _batch.twin_batch)
-                )
                 mine = bounds[i::nd]
-                pieces = _batch._compute_group(
-                    _batch.CLASSIFY, runners, pts, mine, args.chunk, protocol, numerics, dt
-                )
+                pieces = sweep.compute_group(eng.sweep(args.chunk, devices=(d,)), pts, mine)
                 for b, piece in zip(mine, pieces, strict=True):
                     results[b] = piece
 
@@ -145,11 +150,11 @@ def main(argv=None) -> int:
     variants = {
         "per-device pipelines": per_device_pipelines,
         "split, one pass (before)": split_one_pass,
-        "queue, one pass": library(_batch.classify_batch),
+        "queue, one pass": library(classify_batch),
         "queue, two passes unsorted": library(
-            _batch.TwoPassBatch(nominal_unsorted, _batch.twin_batch, "zero")
+            sweep.TwoPassBatch(nominal_unsorted, sweep.twin_batch, "zero")
         ),
-        "queue, two passes sorted (library)": library(_batch.CLASSIFY),
+        "queue, two passes sorted (library)": library(sweep.CLASSIFY),
     }
     ref = None
     first = {}

@@ -13,7 +13,7 @@ with ``solve_ivp`` events. (a) is hopeless for an explicit method: inside the ba
 |w| < 1e-5 the friction has slope T0/band ~ 3e6 N s/m, so a stuck mass is a stiff
 linear system with eigenvalue ~ -T0/(band m) ~ -1e6 1/s and RK45 is held to steps of
 ~1e-6 s for every second of sticking (``--smooth-probe`` measures it). (b) is what the
-scipy documentation suggests and what ``tests/reference.py`` does (more carefully):
+scipy documentation suggests and what ``stickslip_jax.testing`` does (more carefully):
 each segment with fixed modes (slip with a fixed sign of w, stick with x' = v0, or
 frictionless) is integrated until a terminal event (w_i = 0 for a slipping mass,
 |F_i| = T0i for a stuck one), then the modes are re-decided. Extrema of x_i and of

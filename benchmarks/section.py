@@ -19,7 +19,8 @@ Measured, on this machine, in one run:
 3. **chunk sizes** (``--chunk-sizes``): time, compile time and utilisation per chunk size.
 4. **ordering** (``--orderings``): the same chunks with the points in grid order
    (neighbours together), shuffled, and sorted by their step count (an oracle: the best
-   any ordering can do), through the engine of ``classify_grid`` (``_batch.run_chunks``).
+   any ordering can do), through the engine of ``classify_grid``
+   (``stickslip_jax.sweep.run_chunks``).
 5. **peak memory** (``--rss``): peak RSS of fresh subprocesses at t_end = 120 vs 240 with
    the same chunk size, and for several chunk sizes.
 
@@ -82,13 +83,13 @@ class TraceCounter:
     """Counts traces of ``nominal_pass`` and ``twin_pass`` (the functions vmapped inside
     the two jitted batches of ``classify_grid``).
 
-    ``_batch.nominal_batch`` and ``_batch.twin_batch`` look them up in their module at
-    trace time, so wrapping the module attributes counts every (re)trace without
-    touching the library.
+    ``sweep.nominal_batch`` and ``sweep.twin_batch`` look them up in their module
+    (``stickslip_jax.sweep._batch``) at trace time, so wrapping the module attributes
+    counts every (re)trace without touching the library.
     """
 
     def __init__(self):
-        from stickslip_jax import _batch
+        from stickslip_jax.sweep import _batch
 
         self.count = 0
         for name in ("nominal_pass", "twin_pass"):
@@ -142,66 +143,55 @@ def run_classify(quick: bool, chunk_size=None, dtype="float64", t_end=None):
 
 
 class Engine:
-    """``_batch.run_chunks`` on the section's points in a chosen order."""
+    """``sweep.run_chunks`` on the section's points in a chosen order.
+
+    ``grid``: the section's ``sweep.Grid`` (``points``: every parameter of the paper's
+    ``TwoMassBelt``, flat); ``context``: ``(template, protocol, numerics)`` exactly as
+    ``classify_grid`` builds them (``_common.sweep_context``).
+    """
 
     def __init__(self, quick: bool, dtype="float64"):
         import jax
 
         import stickslip_jax as ss
-        from stickslip_jax import _grid, _options
+        from stickslip_jax import models
+        from stickslip_jax.sweep import make_grid
 
         self.jax = jax
         self.dt = np.dtype(dtype)
         v0, t01 = section_axes(quick)
-        self.grid = _grid.make_grid(
-            {"v0": v0, "T01": t01, "T02": ss.PAPER_SECTION_T02, **_fixed_parameters()}
-        )
+        self.system = models.TwoMassBelt()
+        self.grid = make_grid(self.system, {"v0": v0, "T01": t01, "T02": ss.PAPER_SECTION_T02})
         with jax.enable_x64(self.dt == np.float64):
-            self.protocol = _options.make_protocol(
-                y0=ss.DEFAULT_Y0,
-                alpha=1 / 3,
-                delta=0.1,
-                perturbation=0.005,
-                dtype=self.dt,
-                **protocol_kwargs(quick),
-            )
-            self.numerics = _options.make_numerics(
-                solver=None,
-                rtol=None,
-                atol=None,
-                max_steps=_options.DEFAULT_MAX_STEPS,
-                regularisation=None,
-                escape_radius=1e6,
-                dtype=self.dt,
-            )
+            self.context = C.sweep_context(self.system, dtype=self.dt, **protocol_kwargs(quick))
+        self.template, self.protocol, self.numerics = self.context
 
     @property
     def size(self) -> int:
         return self.grid.size
 
+    def sweep(self, chunk_size: int, fn=None, devices=None):
+        """A ``sweep.Sweep`` of ``fn`` (default ``sweep.CLASSIFY``, the library's two
+        passes) over this context."""
+        from stickslip_jax.sweep import CLASSIFY, Sweep
+
+        return Sweep(CLASSIFY if fn is None else fn, self.context, chunk_size, self.dt, devices)
+
     def run(self, order: np.ndarray, chunk_size: int) -> dict[str, np.ndarray]:
         """Outputs in grid order, computed with the points permuted by ``order``."""
-        from stickslip_jax import _batch
+        from stickslip_jax.sweep import run_chunks
 
         points = {k: v[order] for k, v in self.grid.points.items()}
         with self.jax.enable_x64(self.dt == np.float64):
-            out = _batch.run_chunks(
-                points, self.protocol, self.numerics, chunk_size=chunk_size, dtype=self.dt
-            )
+            out = run_chunks(self.sweep(chunk_size), points)
         inverse = np.empty_like(order)
         inverse[order] = np.arange(len(order))
         return {k: v[inverse] for k, v in out.items()}
 
 
-def _fixed_parameters() -> dict[str, float]:
-    import stickslip_jax as ss
-
-    return {k: v for k, v in ss.DEFAULT_PARAMETERS.items() if k not in ("v0", "T01", "T02")}
-
-
 def lane_utilisation(n_steps_in_run_order: np.ndarray, chunk_size: int) -> dict[str, float]:
     """Utilisation of the vmapped lanes, chunk by chunk (the last chunk is padded by
-    repeating its final point, as ``_batch.chunk_params`` does).
+    repeating its final point, as ``sweep.chunk_values`` does).
 
     ``mean_chunk``: the mean over chunks of ``mean(n) / max(n)``; ``aggregate``: useful
     lane-steps / lane-steps executed = ``sum(n) / sum_chunks(chunk_size * max(n))``.
@@ -223,30 +213,23 @@ def lane_utilisation(n_steps_in_run_order: np.ndarray, chunk_size: int) -> dict[
 def two_pass_utilisation(ds, dtype, quick: bool) -> dict:
     """Lane utilisation of the two passes as ``classify_grid`` runs them.
 
-    The nominal pass's step counts are recomputed (``_batch.nominal_batch`` on the
+    The nominal pass's step counts are recomputed (``sweep.nominal_batch`` on the
     section in grid order, chunk by chunk; bit for bit those of the sweep), the twin
     pass's are ``n_steps`` minus them; pass 1 runs in grid order, pass 2 sorted by the
     nominal step counts (per group of ``SORT_GROUP_CHUNKS`` chunks per device).
     """
     import jax
 
-    from stickslip_jax import _batch
+    from stickslip_jax.sweep import SORT_GROUP_CHUNKS, nominal_batch, run_chunks
 
     eng = Engine(quick, dtype)
     chunk = int(ds.attrs["chunk_size"])
     n_total = ds.n_steps.transpose("v0", "T01").values.ravel().astype(np.int64)
     with jax.enable_x64(eng.dt == np.float64):
-        first = _batch.run_chunks(
-            eng.grid.points,
-            eng.protocol,
-            eng.numerics,
-            chunk_size=chunk,
-            dtype=eng.dt,
-            fn=_batch.nominal_batch,
-        )
+        first = run_chunks(eng.sweep(chunk, nominal_batch), eng.grid.points)
     n_nom = np.asarray(first["n_steps"], np.int64)
     n_twin = n_total - n_nom
-    group = chunk * _batch.SORT_GROUP_CHUNKS * jax.local_device_count()
+    group = chunk * SORT_GROUP_CHUNKS * jax.local_device_count()
     order = np.concatenate(
         [
             start + np.argsort(n_nom[start : start + group], kind="stable")
@@ -439,7 +422,7 @@ def part_chunks(args, log: CompileLog) -> list[dict]:
 
 
 def part_ordering(args) -> list[dict]:
-    print("## 4. ordering of the points in the chunks (_batch.run_chunks, same compiled fn)")
+    print("## 4. ordering of the points in the chunks (sweep.run_chunks, same compiled fn)")
     eng = Engine(args.quick, args.dtype)
     grid_order = np.arange(eng.size)
     rng = np.random.default_rng(0)
@@ -603,7 +586,7 @@ def main(argv=None) -> None:
         rss_child(args)
         return
 
-    from stickslip_jax._options import DEFAULT_ATOL, DEFAULT_BAND, DEFAULT_RTOL
+    from stickslip_jax.numerics import DEFAULT_ATOL, DEFAULT_BAND, DEFAULT_RTOL
 
     info = C.machine_info(
         benchmark="section",

@@ -1,5 +1,5 @@
 """The paper's named points (Figures 7-13): the paper's statements beside the exact
-event-driven reference (``tests/reference.py``) and ``classify_grid`` at its defaults.
+event-driven reference (``stickslip_jax.testing``) and ``classify_grid`` at its defaults.
 
 Prints the Markdown table of the README's "The paper and the exact solution" section::
 
@@ -8,14 +8,8 @@ Prints the Markdown table of the README's "The paper and the exact solution" sec
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-import reference
-
 import stickslip_jax as ss
+from stickslip_jax import testing as reference
 
 CLASS = {0: "none", 1: "<0.5", 2: "0.5-2", 3: "2-5", 4: ">5"}
 

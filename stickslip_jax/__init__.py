@@ -11,7 +11,6 @@ import importlib.metadata
 
 from . import models as models
 from .api import (
-    AMPLITUDE_STATUS_MEANINGS as AMPLITUDE_STATUS_MEANINGS,
     PAPER_SECTION_T01 as PAPER_SECTION_T01,
     PAPER_SECTION_T02 as PAPER_SECTION_T02,
     Agreement as Agreement,

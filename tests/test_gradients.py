@@ -276,8 +276,9 @@ def test_sensitivity_map_flags_chaos():
         assert "long_name" in ds[name].attrs and "units" in ds[name].attrs, name
     assert ds.d_amplitude_d_v0.attrs["units"] == "s"
     assert ds.d_amplitude_d_T01.attrs["units"] == "m N-1"
-    np.testing.assert_array_equal(ds.status.values, [1, 0])
-    assert ds.status.attrs["flag_meanings"] == "ok chaotic solver_failed"
+    np.testing.assert_array_equal(ds.status.values, [0, 0])  # the smoothed solves
+    assert ds.status.attrs["flag_meanings"].split() == list(ss.STATUS_MEANINGS)
+    np.testing.assert_array_equal(ds.chaotic.values, [[1, 1], [0, 0]])
     for var in ("d_amplitude_d_v0", "d_amplitude_d_T01"):
         d = ds[var].values
         assert np.all(np.isnan(d[0])) and np.all(np.isfinite(d[1])), var
@@ -291,7 +292,7 @@ def test_sensitivity_map_default_classification():
     """Without ``classification`` the map runs classify_grid on the same grid."""
     v0 = np.array([CHAOTIC[0], REGULAR["fig9"][0]])
     ds = ss.sensitivity_map(v0=v0, T01=30.0, T02=19.62)
-    np.testing.assert_array_equal(ds.status.values, [1, 0])
+    assert np.isnan(ds.d_amplitude_d_v0.values[0]).all()
     np.testing.assert_array_equal(ds.chaotic.values, [[1, 1], [0, 0]])
 
 

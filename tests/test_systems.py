@@ -209,7 +209,7 @@ def test_stribeck_sensitivity_against_exact_differences():
 def test_chain_sensitivity_map_flags_chaos():
     ds = ss.sensitivity_map(system=_chain(3), v0=np.array([0.2, 1.6]), wrt="k_c")
     assert dict(ds.sizes) == {"v0": 2, "oscillator": 3}
-    np.testing.assert_array_equal(ds.status.values, [1, 0])  # chaotic, ok
+    np.testing.assert_array_equal(ds.chaotic.values.any(-1), [True, False])
     assert np.isnan(ds.d_amplitude_d_k_c.values[0]).all()
     assert np.isfinite(ds.d_amplitude_d_k_c.values[1]).all()
     assert ds.d_amplitude_d_k_c.attrs["units"] == "m2 N-1"

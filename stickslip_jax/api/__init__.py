@@ -10,8 +10,5 @@ from ._classify import (
     classify_grid as classify_grid,
     paper_axis as paper_axis,
 )
-from ._sensitivity import (
-    AMPLITUDE_STATUS_MEANINGS as AMPLITUDE_STATUS_MEANINGS,
-    sensitivity_map as sensitivity_map,
-)
+from ._sensitivity import sensitivity_map as sensitivity_map
 from ._simulate import simulate as simulate

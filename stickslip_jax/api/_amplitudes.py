@@ -111,6 +111,7 @@ from ..numerics import (
     smooth_field,
     smooth_initial_state,
     soft_max,
+    status_of,
 )
 from ._arguments import bind_parameters, check_point_values, system_argument, traced_checks
 
@@ -279,7 +280,8 @@ def make_config(
 def amplitudes_and_status(
     system: AbstractBeltSystem, y0: Float[Array, " 2n"], cfg: _Config, *, throw: bool
 ) -> tuple[Float[Array, " n"], Array]:
-    """``(A_1, ..., A_n)`` and a failure code (0 = success) of one system."""
+    """``(A_1, ..., A_n)`` (NaN where the solve failed) and the solve's status flag
+    (``STATUS_MEANINGS``) of one system."""
     dtype = y0.dtype
     ts = jnp.linspace(cfg.t_transient, cfg.t_end, cfg.n_samples, dtype=dtype)
     h = jnp.asarray((cfg.t_end - cfg.t_transient) / (cfg.n_samples - 1), dtype)
@@ -313,10 +315,8 @@ def amplitudes_and_status(
             lo = -soft_max(-x, tau)
         amps.append(0.5 * (hi - lo))
     amp = jnp.stack(amps)
-    ok = sol.result == diffrax.RESULTS.successful
-    amp = jnp.where(ok & jnp.all(jnp.isfinite(ys)), amp, jnp.nan)
-    code = jnp.where(ok, 0, 1).astype(jnp.int8)
-    return amp, code
+    status = status_of(sol.result, ys)
+    return jnp.where(status == 0, amp, jnp.nan), status
 
 
 def amplitudes(

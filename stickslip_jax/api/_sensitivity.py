@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
-from ..indicators import CORE_VARIABLES, TwinTest, flags
+from ..indicators import CORE_VARIABLES, TwinTest
 from ..io import global_attrs, grid_metadata, parameter_coords
 from ..models import AbstractBeltSystem, with_parameters
 from ..numerics import Protocol
@@ -26,10 +26,7 @@ from ._amplitudes import (
 from ._arguments import bind_parameters, system_argument
 from ._classify import PAPER_SECTION_T02, classify_grid, paper_axis
 
-__all__ = ["AMPLITUDE_STATUS_MEANINGS", "sensitivity_map"]
-
-#: Status codes of :func:`sensitivity_map` (CF ``flag_meanings``).
-AMPLITUDE_STATUS_MEANINGS: tuple[str, ...] = ("ok", "chaotic", "solver_failed")
+__all__ = ["sensitivity_map"]
 
 
 def _derivative_units(units: str) -> str:
@@ -96,9 +93,9 @@ def sensitivity_map(
     ``jax.vmap(jax.jacfwd(...))`` with ``diffrax.ForwardMode``), in float64. Chaotic
     points (by the paper's twin test of :func:`~stickslip_jax.classify_grid`, computed
     on the same grid unless ``classification`` is given) have no meaningful derivative:
-    their derivatives are NaN *and* flagged ``status = 1`` (``chaotic``); failed solves
-    are NaN and ``status = 2`` (``solver_failed``). The amplitudes are kept at chaotic
-    points.
+    their derivatives are NaN, and ``chaotic`` says why; a failed solve (``status`` or
+    ``classification_status`` not ``ok``) gives NaN too. The amplitudes are kept at
+    chaotic points.
 
     **Arguments:** parameter values as in :func:`~stickslip_jax.amplitudes`
     (positional in the system's parameter order, e.g. ``v0, T01, T02`` for the paper's
@@ -114,8 +111,8 @@ def sensitivity_map(
     **Returns** an ``xarray.Dataset`` with dims named after the swept parameters and
     ``oscillator = 1..n``: ``amplitude`` [m] (smoothed model), one
     ``d_amplitude_d_<p>`` per ``wrt`` entry (units ``m`` per unit of ``p``), the
-    classification's ``chaotic`` (0/1), ``status`` (0 ok, 1 chaotic, 2 solver_failed;
-    ``chaotic`` if any oscillator is) and ``classification_status``; every variable
+    classification's ``chaotic`` (0/1), ``status`` (of the smoothed solve) and
+    ``classification_status``, both with the flags of ``STATUS_MEANINGS``; every variable
     has ``long_name`` and ``units``. Plot e.g. with
     ``ds.d_amplitude_d_v0.sel(oscillator=1).plot(x="v0", y="T01")``.
     """
@@ -179,9 +176,9 @@ def sensitivity_map(
     shape = grid.shape
     chaotic = np.asarray(classification["chaotic"].transpose(*dims, "oscillator").values)
     cstatus = np.asarray(classification["status"].transpose(*dims).values)
-    chaotic_pt = np.any(chaotic.reshape(-1, n) > 0, axis=-1) | (cstatus.reshape(-1) != 0)
-    status = np.where(code != 0, 2, np.where(chaotic_pt, 1, 0)).astype(np.int8)
-    jac = np.where((status == 0)[:, None, None], jac, np.nan)
+    chaotic_pt = np.any(chaotic.reshape(-1, n) > 0, axis=-1)
+    valid = (code == 0) & ~chaotic_pt & (cstatus.reshape(-1) == 0)
+    jac = np.where(valid[:, None, None], jac, np.nan)
 
     data_vars = {
         "amplitude": xr.Variable(
@@ -200,7 +197,7 @@ def sensitivity_map(
             jac[:, :, j].reshape(*shape, n),
             {
                 "long_name": f"sensitivity dA_i/d{name} of the amplitude to the "
-                f"{names[name].long_name} (NaN where status != ok)",
+                f"{names[name].long_name} (NaN at chaotic or failed points)",
                 "units": _derivative_units(names[name].units),
             },
         )
@@ -208,16 +205,12 @@ def sensitivity_map(
     data_vars["chaotic"] = xr.Variable(
         (*dims, "oscillator"), chaotic.astype(np.int8), chaotic_attrs
     )
+    status_attrs = next(v.attrs for v in CORE_VARIABLES if v.name == "status")
     data_vars["status"] = xr.Variable(
         dims,
-        status.reshape(shape),
-        {
-            "long_name": "status of the sensitivity (chaotic: derivative not meaningful)",
-            "units": "1",
-            **flags(AMPLITUDE_STATUS_MEANINGS),
-        },
+        code.astype(np.int8).reshape(shape),
+        {**status_attrs, "long_name": "solver status of the smoothed amplitude solve"},
     )
-    status_attrs = next(v.attrs for v in CORE_VARIABLES if v.name == "status")
     data_vars["classification_status"] = xr.Variable(
         dims,
         cstatus.astype(np.int8),

@@ -164,12 +164,13 @@ def _escaped(t, y, args: Args, **kwargs):
     return jnp.any(~jnp.isfinite(q)) | jnp.any(jnp.abs(q) > args.escape_radius)
 
 
-def status_of(result: diffrax.RESULTS, y: dict) -> Array:
-    """The status flag (``STATUS_MEANINGS``) of a solve from its diffrax result."""
+def status_of(result: diffrax.RESULTS, state: Array) -> Array:
+    """The status flag (``STATUS_MEANINGS``) of a solve from its diffrax result and its
+    final (or saved) state."""
     ok = result == diffrax.RESULTS.successful
     max_steps = result == diffrax.RESULTS.max_steps_reached
     event = result == diffrax.RESULTS.event_occurred
-    finite = jnp.all(jnp.isfinite(y["q"]))
+    finite = jnp.all(jnp.isfinite(state))
     status = jnp.where(
         ok,
         jnp.where(finite, 0, 2),
@@ -240,7 +241,7 @@ def solve_copies(
     return SolveOutput(
         y=y_last,
         acc=acc,
-        status=status_of(sol.result, y_last),
+        status=status_of(sol.result, y_last["q"]),
         num_accepted_steps=sol.stats["num_accepted_steps"],
         ys=None if ts is None else sol.ys,
     )
