@@ -274,7 +274,6 @@ def main(argv=None) -> int:
         args.repeats = 1 if args.quick else 3
     devices = args.devices or C.usable_cores()
     grid = quick_grid() if args.quick else {}
-    n_points = int(np.prod([len(v) for v in grid.values() if isinstance(v, list)])) or 2040
 
     checkouts = {"A": prepare(args.a), "B": prepare(args.b)}
     if checkouts["A"]["path"] == checkouts["B"]["path"]:
@@ -368,7 +367,7 @@ def main(argv=None) -> int:
             ]
         )
     print()
-    print(f"## classify_grid on {n_points} points: {args.repeats} round(s) of A, B")
+    print(f"## classify_grid on {summary['A']['points']} points: {args.repeats} round(s) of A, B")
     print(
         C.table(
             [

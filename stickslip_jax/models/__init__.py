@@ -14,10 +14,12 @@ from ._base import (
 )
 from ._forces import CubicSpring as CubicSpring, HarmonicForcing as HarmonicForcing
 from ._friction import (
+    CONTINUOUS_LAWS as CONTINUOUS_LAWS,
     Coulomb as Coulomb,
     CubicFriction as CubicFriction,
     InverseVelocity as InverseVelocity,
     Stribeck as Stribeck,
+    has_static_excess as has_static_excess,
 )
 from ._parameters import (
     Parameter as Parameter,

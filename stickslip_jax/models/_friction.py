@@ -14,7 +14,14 @@ import jax.numpy as jnp
 from ._base import AbstractFriction
 from ._parameters import ParameterInfo
 
-__all__ = ["Coulomb", "CubicFriction", "InverseVelocity", "Stribeck"]
+__all__ = [
+    "CONTINUOUS_LAWS",
+    "Coulomb",
+    "CubicFriction",
+    "InverseVelocity",
+    "Stribeck",
+    "has_static_excess",
+]
 
 _FORCE = {"units": "N", "lower": 0.0}
 
@@ -129,3 +136,17 @@ class InverseVelocity(AbstractFriction):
 
     def __call__(self, w, s=None):
         return self.static * _sign(w, s) / (1 + self.delta * jnp.abs(w))
+
+
+#: Laws whose static limit equals the kinetic law at ``w -> 0+`` for every parameter
+#: value (``F_s = T(0+, 1)``): the friction is continuous at break-away.
+CONTINUOUS_LAWS: tuple[type[AbstractFriction], ...] = (CubicFriction, Stribeck, InverseVelocity)
+
+
+def has_static_excess(system) -> bool:
+    """Whether a contact of ``system`` may have a static limit above its kinetic law at
+    ``w -> 0+`` (a Coulomb law, or a law not in :data:`CONTINUOUS_LAWS`); decided from
+    the law classes, before tracing."""
+    laws = system.friction()
+    laws = laws if isinstance(laws, tuple) else (laws,)
+    return not all(isinstance(law, CONTINUOUS_LAWS) for law in laws)

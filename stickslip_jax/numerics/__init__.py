@@ -39,8 +39,6 @@ from ._rk import (
     straight_line_capable as straight_line_capable,
 )
 from ._smooth import (
-    CONTINUOUS_LAWS as CONTINUOUS_LAWS,
-    has_static_excess as has_static_excess,
     smooth_field as smooth_field,
     smooth_initial_state as smooth_initial_state,
 )

@@ -14,12 +14,13 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
-from ..models import AbstractBeltSystem
+from ..models import AbstractBeltSystem, has_static_excess
 
 __all__ = [
     "Args",
     "can_hold",
     "forces_of",
+    "interleave",
     "positions",
     "project",
     "project_initial",
@@ -52,8 +53,14 @@ def velocities(q: Float[Array, "C 2n"]) -> Float[Array, "C n"]:
     return q[:, 1::2]
 
 
-def _interleave(x: Float[Array, " n"], v: Float[Array, " n"]) -> Float[Array, " 2n"]:
-    return jnp.stack([x, v], axis=-1).reshape(-1)
+def interleave(x: Float[Array, " n"], v: Float[Array, " n"]) -> Float[Array, " 2n"]:
+    """``(x_1, v_1, ..., x_n, v_n)``.
+
+    A stack of the ``2 n`` scalars: ``stack([x, v], -1).reshape(-1)`` computes the same
+    but made the vmapped twin solve 1.45x slower on the CPU (measured: the layout of the
+    stacked pair costs a transpose per stage).
+    """
+    return jnp.stack([c for i in range(x.shape[0]) for c in (x[i], v[i])])
 
 
 def point_field(
@@ -82,10 +89,13 @@ def point_field(
     # (``-sign F``). For a law with T(0+) = F_s (the paper's) this is
     # ``clip(-F, -F_s, F_s)``, continuous in F; for a static limit above the kinetic
     # force (Coulomb) the friction drops at break-away, as it should.
-    breakaway = system.friction_forces(jnp.zeros_like(w), -jnp.sign(force))
-    static = jnp.where(jnp.abs(force) <= limit, -force, breakaway)
+    if has_static_excess(system):
+        breakaway = system.friction_forces(jnp.zeros_like(w), -jnp.sign(force))
+        static = jnp.where(jnp.abs(force) <= limit, -force, breakaway)
+    else:  # the same, cheaper (decided at trace time from the law classes)
+        static = jnp.clip(-force, -limit, limit)
     acc = (force + jnp.where(stuck > 0.5, static, kinetic)) / system.masses()
-    return _interleave(v, acc)
+    return interleave(v, acc)
 
 
 def vector_field(t, y: dict, args: Args) -> dict:

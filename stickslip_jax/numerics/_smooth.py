@@ -13,7 +13,7 @@ and leaves it once ``|F_i|`` exceeds ``F_s,i``; as ``eps -> 0`` the solutions an
 sensitivities converge to those of the non-smooth system (see
 ``stickslip_jax.api._amplitudes``). That holds for laws whose static limit is the
 kinetic law's value at ``w -> 0+`` (the paper's cubic law, Stribeck, inverse velocity:
-:data:`CONTINUOUS_LAWS`).
+:data:`~stickslip_jax.models.CONTINUOUS_LAWS`).
 
 **A static limit above the kinetic law** (Coulomb friction with ``F_s > F_k``, or a law
 this module does not know) adds a plateau of height ``F_s - T(0+)`` inside the layer,
@@ -35,36 +35,24 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..models import AbstractBeltSystem, AbstractFriction, CubicFriction, InverseVelocity, Stribeck
+from ..models import AbstractBeltSystem, has_static_excess
+from ._field import interleave
 
 __all__ = [
-    "CONTINUOUS_LAWS",
     "FORCE_WIDTH",
     "PLATEAU_WIDTH",
     "SWITCH_TIME",
-    "has_static_excess",
     "smooth_field",
     "smooth_initial_state",
     "smooth_state_size",
 ]
 
-#: Laws whose static limit equals the kinetic law at ``w -> 0+`` for every parameter
-#: value: no plateau, no extra state.
-CONTINUOUS_LAWS: tuple[type[AbstractFriction], ...] = (CubicFriction, Stribeck, InverseVelocity)
 #: ``kappa``: the half-width of the static plateau in units of ``eps``.
 PLATEAU_WIDTH: float = 10.0
 #: ``gamma``: the width of the plateau's switch-off in the applied force, relative to F_s.
 FORCE_WIDTH: float = 1e-6
 #: ``tau``: the time constant [s] of the plateau state ``z``.
 SWITCH_TIME: float = 1e-6
-
-
-def has_static_excess(system: AbstractBeltSystem) -> bool:
-    """Whether some contact may have a static limit above its kinetic law at 0+
-    (decided from the law classes, before tracing)."""
-    laws = system.friction()
-    laws = laws if isinstance(laws, tuple) else (laws,)
-    return not all(isinstance(law, CONTINUOUS_LAWS) for law in laws)
 
 
 def smooth_state_size(system: AbstractBeltSystem) -> int:
@@ -105,5 +93,5 @@ def smooth_field(t, y: Float[Array, " m"], args) -> Float[Array, " m"]:
         friction = friction + excess * s * plateau * z
         dz = (_held(system, force, limit) - z) / SWITCH_TIME
     acc = (force + friction) / system.masses()
-    dq = jnp.stack([v, acc], axis=-1).reshape(-1)
+    dq = interleave(v, acc)
     return dq if dz is None else jnp.concatenate([dq, dz])
