@@ -327,3 +327,25 @@ def test_init_cpu_devices_leaves_the_environment_alone(monkeypatch):
     n = init_cpu_devices(4)  # JAX already started in this process: no effect
     assert n == jax.local_device_count()
     assert os.environ["XLA_FLAGS"] == "--xla_cpu_use_thunk_runtime=true"
+
+
+def test_main_job_other_models(tmp_path, capsys):
+    from stickslip_jax.__main__ import main
+
+    out = tmp_path / "one"
+    args = ["--model", "single_mass", "--grid", "v0=0.2,0.4", "--set", "kinetic=0.6"]
+    assert main([*args, "--output", str(out), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "points: 2 (2 ok)" in text and "oscillator 1" in text and "oscillator 2" not in text
+    with xr.open_dataset(out / "single_mass_v0.nc") as ds:
+        assert dict(ds.sizes) == {"v0": 2, "oscillator": 1}
+        assert float(ds.kinetic) == 0.6
+    assert (out / "single_mass_v0.png").stat().st_size > 5_000  # a 1-D grid: strips
+    chain = ["--model", "chain", "--blocks", "3", "--grid", "v0=0.5,1.5", "--no-plot"]
+    assert main([*chain, "--output", str(tmp_path / "c"), "--no-progress"]) == 0
+    assert "stick classes, oscillator 3" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["--model", "chain", "--grid", "T01=1,2", "--output", str(tmp_path)])
+    assert "unknown parameter(s) ['T01']" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--model", "single_mass", "--v0", "1,2", "--output", str(tmp_path)])

@@ -2,7 +2,8 @@
 agreement of indicators."""
 
 from ._agreement import Agreement as Agreement, indicator_agreement as indicator_agreement
-from ._amplitudes import DEFAULT_SMOOTHING as DEFAULT_SMOOTHING, amplitudes as amplitudes
+from ._amplitude_options import DEFAULT_SMOOTHING as DEFAULT_SMOOTHING
+from ._amplitudes import amplitudes as amplitudes
 from ._arguments import Execution as Execution
 from ._classify import (
     PAPER_SECTION_T01 as PAPER_SECTION_T01,

@@ -94,10 +94,7 @@ it integrates the state backwards in time, where the layer's contraction at
 
 from __future__ import annotations
 
-import math
-
 import diffrax
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
@@ -106,170 +103,25 @@ from jaxtyping import Array, Float
 from ..models import AbstractBeltSystem, parameter_values, with_parameters
 from ..models._parameters import is_concrete
 from ..numerics import (
-    positive_number,
     refined_max,
     smooth_field,
     smooth_initial_state,
     soft_max,
     status_of,
 )
+from ._amplitude_options import (
+    DEFAULT_DT_SAMPLE,
+    DEFAULT_GRAD_MAX_STEPS,
+    DEFAULT_GRAD_TOL,
+    DEFAULT_SMOOTHING,
+    NEWTON_ATOL,
+    NEWTON_RTOL,
+    AmplitudeConfig,
+    make_config,
+)
 from ._arguments import bind_parameters, check_point_values, system_argument, traced_checks
 
-__all__ = [
-    "DEFAULT_SMOOTHING",
-    "amplitudes",
-    "amplitudes_and_status",
-    "make_config",
-]
-
-#: Default half-width ``eps`` [m/s] of the ``tanh`` friction smoothing.
-DEFAULT_SMOOTHING: float = 1e-5
-#: Default relative/absolute tolerance of the implicit solve (float64).
-DEFAULT_GRAD_TOL: float = 1e-10
-#: Default sampling step [s] of the analysis window.
-DEFAULT_DT_SAMPLE: float = 0.01
-#: Default maximum number of solver steps.
-DEFAULT_GRAD_MAX_STEPS: int = 400_000
-
-_NEWTON_RTOL = 1e-3
-_NEWTON_ATOL = 1e-6
-_ADJOINTS = ("reverse", "forward")
-_MEASURES = ("max", "softmax")
-
-
-# --------------------------------------------------------------------------------------
-# Options
-# --------------------------------------------------------------------------------------
-
-
-class _Config(eqx.Module):
-    """Static configuration of one amplitude solve (hashable, validated)."""
-
-    t_end: float = eqx.field(static=True)
-    t_transient: float = eqx.field(static=True)
-    n_samples: int = eqx.field(static=True)
-    smoothing: float = eqx.field(static=True)
-    rtol: float = eqx.field(static=True)
-    atol: float = eqx.field(static=True)
-    max_steps: int = eqx.field(static=True)
-    adjoint: str = eqx.field(static=True)
-    measure: str = eqx.field(static=True)
-    softness: float = eqx.field(static=True)
-
-
-def _make_config(
-    *,
-    t_end,
-    t_transient,
-    dt_sample,
-    smoothing,
-    rtol,
-    atol,
-    max_steps,
-    adjoint,
-    measure,
-    softness,
-) -> _Config:
-    t_end = positive_number("t_end", t_end)
-    try:
-        t_transient = float(t_transient)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"`t_transient` must be a number, got {t_transient!r}.") from e
-    if not (math.isfinite(t_transient) and 0 <= t_transient < t_end):
-        raise ValueError(
-            f"need 0 <= t_transient < t_end, got t_transient={t_transient!r}, t_end={t_end!r}."
-        )
-    dt_sample = positive_number("dt_sample", dt_sample)
-    n = round((t_end - t_transient) / dt_sample)
-    if n < 2:
-        raise ValueError(
-            f"`dt_sample` = {dt_sample} leaves fewer than 3 samples in the window "
-            f"[{t_transient}, {t_end}]."
-        )
-    smoothing = positive_number("smoothing", smoothing)
-    if smoothing >= 1:
-        raise ValueError(f"`smoothing` must lie in (0, 1) [m/s], got {smoothing!r}.")
-    rtol = positive_number("rtol", rtol)
-    atol = positive_number("atol", atol)
-    if not (isinstance(max_steps, int | np.integer) and not isinstance(max_steps, bool)):
-        raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
-    if max_steps <= 0:
-        raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
-    if adjoint not in _ADJOINTS:
-        raise ValueError(f"`adjoint` must be one of {_ADJOINTS}, got {adjoint!r}.")
-    if measure not in _MEASURES:
-        raise ValueError(f"`measure` must be one of {_MEASURES}, got {measure!r}.")
-    softness = positive_number("softness", softness)
-    return _Config(
-        t_end=t_end,
-        t_transient=t_transient,
-        n_samples=int(n) + 1,
-        smoothing=smoothing,
-        rtol=rtol,
-        atol=atol,
-        max_steps=int(max_steps),
-        adjoint=adjoint,
-        measure=measure,
-        softness=softness,
-    )
-
-
-def make_config(
-    *,
-    t_end,
-    t_transient,
-    dt_sample,
-    smoothing,
-    rtol,
-    atol,
-    max_steps,
-    adjoint,
-    measure,
-    softness,
-) -> _Config:
-    """Check the options of an amplitude solve (plain Python, before tracing)."""
-    t_end = positive_number("t_end", t_end)
-    try:
-        t_transient = float(t_transient)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"`t_transient` must be a number, got {t_transient!r}.") from e
-    if not (math.isfinite(t_transient) and 0 <= t_transient < t_end):
-        raise ValueError(
-            f"need 0 <= t_transient < t_end, got t_transient={t_transient!r}, t_end={t_end!r}."
-        )
-    dt_sample = positive_number("dt_sample", dt_sample)
-    n = round((t_end - t_transient) / dt_sample)
-    if n < 2:
-        raise ValueError(
-            f"`dt_sample` = {dt_sample} leaves fewer than 3 samples in the window "
-            f"[{t_transient}, {t_end}]."
-        )
-    smoothing = positive_number("smoothing", smoothing)
-    if smoothing >= 1:
-        raise ValueError(f"`smoothing` must lie in (0, 1) [m/s], got {smoothing!r}.")
-    rtol = positive_number("rtol", rtol)
-    atol = positive_number("atol", atol)
-    if not (isinstance(max_steps, int | np.integer) and not isinstance(max_steps, bool)):
-        raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
-    if max_steps <= 0:
-        raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
-    if adjoint not in _ADJOINTS:
-        raise ValueError(f"`adjoint` must be one of {_ADJOINTS}, got {adjoint!r}.")
-    if measure not in _MEASURES:
-        raise ValueError(f"`measure` must be one of {_MEASURES}, got {measure!r}.")
-    softness = positive_number("softness", softness)
-    return _Config(
-        t_end=t_end,
-        t_transient=t_transient,
-        n_samples=int(n) + 1,
-        smoothing=smoothing,
-        rtol=rtol,
-        atol=atol,
-        max_steps=int(max_steps),
-        adjoint=adjoint,
-        measure=measure,
-        softness=softness,
-    )
+__all__ = ["amplitudes", "amplitudes_and_status"]
 
 
 # --------------------------------------------------------------------------------------
@@ -278,7 +130,7 @@ def make_config(
 
 
 def amplitudes_and_status(
-    system: AbstractBeltSystem, y0: Float[Array, " 2n"], cfg: _Config, *, throw: bool
+    system: AbstractBeltSystem, y0: Float[Array, " 2n"], cfg: AmplitudeConfig, *, throw: bool
 ) -> tuple[Float[Array, " n"], Array]:
     """``(A_1, ..., A_n)`` (NaN where the solve failed) and the solve's status flag
     (``STATUS_MEANINGS``) of one system."""
@@ -290,7 +142,7 @@ def amplitudes_and_status(
     )
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(smooth_field),
-        diffrax.Kvaerno5(root_finder=optx.Newton(rtol=_NEWTON_RTOL, atol=_NEWTON_ATOL)),
+        diffrax.Kvaerno5(root_finder=optx.Newton(rtol=NEWTON_RTOL, atol=NEWTON_ATOL)),
         t0=jnp.asarray(0.0, dtype),
         t1=jnp.asarray(cfg.t_end, dtype),
         dt0=jnp.asarray(1e-3, dtype),

@@ -15,14 +15,14 @@ from ..io import global_attrs, grid_metadata, parameter_coords
 from ..models import AbstractBeltSystem, with_parameters
 from ..numerics import Protocol
 from ..sweep import make_grid, template_of
-from ._amplitudes import (
+from ._amplitude_options import (
     DEFAULT_DT_SAMPLE,
     DEFAULT_GRAD_MAX_STEPS,
     DEFAULT_GRAD_TOL,
     DEFAULT_SMOOTHING,
-    amplitudes_and_status,
     make_config,
 )
+from ._amplitudes import amplitudes_and_status
 from ._arguments import bind_parameters, system_argument
 from ._classify import PAPER_SECTION_T02, classify_grid, paper_axis
 

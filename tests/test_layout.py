@@ -1,0 +1,116 @@
+"""The package's layout: imports follow the data flow, modules stay small, every
+equinox Module is abstract or final, and every imported package is declared."""
+
+from __future__ import annotations
+
+import ast
+import inspect
+import sys
+import tomllib
+from pathlib import Path
+
+import equinox as eqx
+
+import stickslip_jax
+
+PACKAGE = Path(stickslip_jax.__file__).parent
+ROOT = PACKAGE.parent
+#: The data flow: a layer imports only from the layers before it (and itself).
+LAYERS = ("models", "numerics", "monitors", "indicators", "sweep", "io", "api", "plotting")
+MAX_LINES = 420
+
+
+def _modules():
+    return sorted(p for p in PACKAGE.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def _imported(path: Path) -> set[str]:
+    """Top-level names of the package's own subpackages that ``path`` imports."""
+    tree = ast.parse(path.read_text())
+    rel = path.relative_to(PACKAGE).parts
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = list(rel[:-1])[: len(rel) - node.level]
+                parts = [*base, *(node.module.split(".") if node.module else [])]
+                if not parts:  # ``from .. import x``: the package itself
+                    parts = [alias.name for alias in node.names]
+            elif node.module and node.module.startswith("stickslip_jax."):
+                parts = node.module.split(".")[1:]
+            else:
+                continue
+            out.add(parts[0])
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.startswith("stickslip_jax."):
+                    out.add(alias.name.split(".")[1])
+    return out
+
+
+def test_imports_follow_the_data_flow():
+    bad = []
+    for path in _modules():
+        layer = path.relative_to(PACKAGE).parts[0]
+        if layer not in LAYERS:
+            continue
+        allowed = set(LAYERS[: LAYERS.index(layer) + 1]) | {"__version__"}
+        if layer == "plotting":  # takes Datasets only
+            allowed = {"plotting"}
+        wrong = {m for m in _imported(path) if m in (*LAYERS, "testing") and m not in allowed}
+        if wrong:
+            bad.append(f"{path.relative_to(ROOT)} imports {sorted(wrong)}")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_reference_shares_no_code_with_the_solver():
+    for path in (PACKAGE / "testing").glob("*.py"):
+        wrong = _imported(path) - {"testing", "models"}
+        assert not wrong, f"{path.name} imports {sorted(wrong)}"
+
+
+def test_modules_are_small():
+    big = [
+        f"{p.relative_to(ROOT)}: {n}"
+        for p in _modules()
+        if (n := len(p.read_text().splitlines())) > MAX_LINES
+    ]
+    assert not big, big
+
+
+def test_modules_are_abstract_or_final():
+    """A Module that the package subclasses is named ``Abstract...``."""
+    classes = []
+    for name, mod in list(sys.modules.items()):
+        if name == "stickslip_jax" or name.startswith("stickslip_jax."):
+            for _, obj in inspect.getmembers(mod, inspect.isclass):
+                if issubclass(obj, eqx.Module) and obj.__module__.startswith("stickslip_jax"):
+                    classes.append(obj)
+    assert len(classes) > 20
+    for cls in set(classes):
+        subclassed = [c for c in classes if c is not cls and cls in c.__mro__[1:]]
+        if subclassed:
+            assert cls.__name__.startswith("Abstract"), (cls, subclassed)
+
+
+def test_every_imported_package_is_declared():
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    declared = {
+        d.split(">")[0].split("=")[0].split("[")[0].strip().lower() for d in project["dependencies"]
+    }
+    declared = {d.replace("-", "_") for d in declared} | {"netcdf4"}
+    found = set()
+    for path in _modules():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                found |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+                found.add(node.module.split(".")[0])
+    third = {m for m in found - set(sys.stdlib_module_names) if m != "stickslip_jax"}
+    missing = {m for m in third if m.lower() not in declared}
+    assert not missing, f"imported but not declared in pyproject.toml: {sorted(missing)}"
+
+
+def test_no_reads_of_diffrax_privates():
+    for path in _modules():
+        assert "._value" not in path.read_text(), path
