@@ -74,8 +74,9 @@ def test_float32_agrees_with_float64():
     np.testing.assert_array_equal(f32.chaotic.values, f64.chaotic.values)
     reg32 = f32.where(regular, drop=True)
     reg64 = f64.where(regular, drop=True)
-    np.testing.assert_allclose(reg32.amplitude.values, reg64.amplitude.values, rtol=1e-2)
-    np.testing.assert_allclose(reg32.max_stick_time.values, reg64.max_stick_time.values, atol=0.02)
+    # The README: within 0.3 % and 0.004 s (measured 0.29 % and 0.0033 s).
+    np.testing.assert_allclose(reg32.amplitude.values, reg64.amplitude.values, rtol=4e-3)
+    np.testing.assert_allclose(reg32.max_stick_time.values, reg64.max_stick_time.values, atol=0.005)
     np.testing.assert_array_equal(reg32.stick_class.values, reg64.stick_class.values)
 
 

@@ -230,6 +230,37 @@ def test_lyapunov_signs_agree_with_exact_reference(model):
     for p in (FIG7, STRONG):
         assert exact_separation_rate(p) > 0.03, p
         assert float(model[p].lyapunov) > 0.025, p
+    # The strongly chaotic point is the more chaotic one by both (exact separation
+    # rates 0.158 and 0.044 s-1).
+    assert exact_separation_rate(STRONG) > 2 * exact_separation_rate(FIG7)
+    assert float(model[STRONG].lyapunov) > 1.5 * float(model[FIG7].lyapunov)
+
+
+def exact_benettin(point, total, segment=10.0, d0=1e-9):
+    """Benettin's method on the exact event-driven flow: after the 60 s transient, a
+    separation ``d0`` renormalised every ``segment`` seconds over ``total`` seconds."""
+    params = reference.Params(*point)
+    y = np.asarray(reference.solve_exact(params, reference.DEFAULT_Y0, 60.0).y_final)
+    u, logs = np.full(4, 0.5), 0.0
+    for _ in range(round(total / segment)):
+        a = reference.solve_exact(params, y, segment).y_final
+        diff = reference.solve_exact(params, y + d0 * u, segment).y_final - a
+        d = np.linalg.norm(diff)
+        logs, u, y = logs + np.log(d / d0), diff / d, a
+    return logs / total
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("point", [FIG7, STRONG])
+def test_lyapunov_values_against_exact_benettin(point):
+    """Over 1000 s after the transient the library's exponent and Benettin's on the
+    exact flow agree within 30 % (measured: Fig. 7 0.0597 and 0.0597 s-1, the strong
+    point 0.109 and 0.090 s-1; over 300 s 0.062 / 0.038 and 0.123 / 0.098: finite-time
+    exponents of a chaotic flow spread that much)."""
+    ds = ss.classify_grid(
+        v0=point[0], T01=point[1], T02=point[2], indicators=(ss.LyapunovExponent(time=1060.0),)
+    )
+    np.testing.assert_allclose(float(ds.lyapunov), exact_benettin(point, 1000.0), rtol=0.3)
 
 
 def test_twin_and_orbit_verdicts_at_paper_points(model):
@@ -405,6 +436,63 @@ def test_phase_shift_point_paper_window(model, point):
     # Transient chaos aside, the regular verdict agrees with the other indicators.
     assert float(ds.lyapunov) < 0.006
     assert (ds.zero_one.values < 0.15).all()
+
+
+#: Points of both sections where the exact twin settles on the nominal's periodic orbit
+#: shifted by more than the short search range (6 s): (point, exact shift [s]). Found by
+#: scanning both sections for points where the twin test says chaotic and the Lyapunov
+#: exponent is below 0.005 s-1, then checked with the exact reference (issue 15).
+LONG_PHASE_SHIFT = [
+    ((0.7, 44.0, 19.62), 10.62),
+    ((1.1, 36.0, 19.62), 8.15),
+    ((1.3, 22.0, 19.62), 6.40),
+    ((1.8, 29.43, 32.0), -6.77),
+]
+
+
+def _exact_long_shift(point, dt=0.01):
+    """Exact: the nominal's first recurrence in the window and the twin's best shifted
+    distance over |tau| <= P / 2, each over the whole overlap (NumPy only)."""
+    params = reference.Params(*point)
+    ref = reference.reference_indicators(params, dt_sample=1e-2)
+    amp = ref["A"]
+    nominal = reference.solve_exact(params, reference.DEFAULT_Y0, 120.0)
+    y_twin = np.array(reference.DEFAULT_Y0)
+    y_twin[0::2] += 0.005 * amp
+    twin = reference.solve_exact(params, y_twin, 120.0)
+    ts = 60.0 + dt * np.arange(round(60.0 / dt) + 1)
+    a = nominal.sample(ts)[:, 0::2]
+    b = twin.sample(ts)[:, 0::2]
+    n = len(ts)
+    r = np.array([np.max(np.abs(a[lag:] - a[:-lag]) / amp) for lag in range(1, n // 2)])
+    back = np.nonzero((np.cumsum(r > 0.5) > 0) & (r <= 0.2))[0]
+    assert back.size, "the exact nominal does not recur in the window"
+    period = (back[0] + 1) * dt
+    best = (np.inf, 0.0)
+    for k in range(-round(period / (2 * dt)), round(period / (2 * dt)) + 1):
+        x, y = (a[k:], b[: n - k]) if k >= 0 else (a[: n + k], b[-k:])
+        d = np.max(np.abs(x - y) / amp)
+        best = min(best, (d, k * dt))
+    return ref["D"], period, best
+
+
+@pytest.mark.parametrize(("point", "shift"), LONG_PHASE_SHIFT)
+def test_long_phase_shift_points(point, shift):
+    """A twin on the nominal's periodic orbit shifted by more than 6 s (a third to a
+    half of the period): the orbit test searches the shifts over a whole period."""
+    exact_d, period, (exact_o, exact_tau) = _exact_long_shift(point)
+    assert (exact_d > ALPHA).all()  # the time-aligned test says chaotic
+    assert exact_o < 0.05
+    assert abs(exact_tau - shift) < 0.02 and abs(exact_tau) > 6.0
+    v0, t01, t02 = point
+    ds = ss.classify_grid(
+        v0=np.array([v0]), T01=t01, T02=t02, indicators=("twin", "orbit"), chunk_size=1
+    ).isel(v0=0)
+    assert ds.chaotic.values.all()
+    assert not ds.orbit_chaotic.values.any()
+    assert (ds.orbit_divergence.values < exact_o + 0.03).all()
+    np.testing.assert_allclose(float(ds.orbit_period), period, atol=0.15)
+    assert abs(float(ds.orbit_phase_shift) - exact_tau) < 0.2
 
 
 # --------------------------------------------------------------------------------------

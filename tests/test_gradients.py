@@ -35,6 +35,9 @@ REGULAR = {
 CHAOTIC = (1.0, 30.0, 19.62)  # Figure 7
 H_FD = 1e-4  # central-difference step on the plateau (see the step study)
 REL_TOL = 0.01  # the issue's 1 %
+#: Per point, about three times the errors measured (README's gradient table: at most
+#: 9.2e-4 at Fig. 9, 3.2e-3 at Fig. 10, 2.8e-4 at Fig. 11a).
+POINT_TOL = {"fig9": 3e-3, "fig10": 1e-2, "fig11a": 1e-3}
 #: A short protocol for the tests of the transformations (not of accuracy).
 SHORT = {"t_end": 30.0, "t_transient": 20.0}
 
@@ -98,16 +101,23 @@ def test_gradient_matches_exact_fd(name):
     wrt = NAMES if name == "fig11a" else NAMES[:3]
     fd = np.stack([exact_fd(params, p, H_FD) for p in wrt], axis=-1)
     rel = np.abs(jac[:, : len(wrt)] - fd) / np.abs(fd)
-    assert np.all(rel < REL_TOL), f"{name}: jac\n{jac}\nfd\n{fd}\nrel\n{rel}"
+    assert np.all(rel < POINT_TOL[name]), f"{name}: jac\n{jac}\nfd\n{fd}\nrel\n{rel}"
 
 
 def test_fd_step_plateau():
-    """The central difference of the exact amplitude is flat in h (here Figure 9, v0)."""
+    """The central difference of the exact amplitude is flat in h (Figure 9 in v0;
+    Figures 10 and 11a in T01 and T02, the cheap part of the slow step study)."""
     params = R.Params(*REGULAR["fig9"])
     fds = np.array([exact_fd(params, "v0", h) for h in (1e-3, 1e-4, 1e-5)])
     spread = np.abs(fds[1:] - fds[1]) / np.abs(fds[1])
     assert np.all(spread < 1e-4), fds
     np.testing.assert_allclose(fds[1], [0.2411015, -0.0644526], rtol=1e-5)  # issue: 0.24
+    for name in ("fig10", "fig11a"):
+        params = R.Params(*REGULAR[name])
+        for p in ("T01", "T02"):
+            fds = np.array([exact_fd(params, p, h) for h in (1e-4, 1e-5)])
+            spread = np.abs(fds[1] - fds[0]) / np.abs(fds[0])
+            assert np.all(spread < 1e-4), (name, p, fds)
 
 
 @pytest.mark.slow
@@ -211,7 +221,6 @@ def test_no_recompilation_across_parameters():
         assert g.shape == (2, 9) and np.all(np.isfinite(np.asarray(g)))
 
 
-@pytest.mark.slow  # 13 s, mostly compilation
 def test_softmax_variant():
     """The smooth variant: below the amplitude by at most tau log N, gradient close."""
     tau = 1e-3
@@ -287,7 +296,6 @@ def test_sensitivity_map_flags_chaos():
     assert np.all(np.isfinite(ds.amplitude.values))
 
 
-@pytest.mark.slow
 def test_sensitivity_map_default_classification():
     """Without ``classification`` the map runs classify_grid on the same grid."""
     v0 = np.array([CHAOTIC[0], REGULAR["fig9"][0]])

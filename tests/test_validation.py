@@ -24,6 +24,11 @@ PAPER = {
 }
 REGULAR = ("fig9", "fig10", "fig11a")
 TIGHT = {"rtol": 1e-11, "atol": 1e-11, "regularisation": 1e-8}
+#: The README's accuracy at the defaults (regular named points: amplitudes within
+#: 0.015 %, longest stick times within 0.0003 s of the exact solution; measured at most
+#: 1.46e-4 and 2.54e-4 s), with a modest margin.
+AMPLITUDE_RTOL = 2e-4
+STICK_ATOL = 4e-4
 
 
 @pytest.fixture(scope="module")
@@ -56,14 +61,15 @@ def ours_tight():
 def test_regular_points_match_exact(name, exact, ours):
     ref, ds = exact[name], ours[name]
     assert (ds.status == 0).all()
-    np.testing.assert_allclose(ds.amplitude.values, ref["A"], rtol=1e-3)
-    np.testing.assert_allclose(ds.max_stick_time.values, ref["max_stick_time"], atol=0.02)
+    np.testing.assert_allclose(ds.amplitude.values, ref["A"], rtol=AMPLITUDE_RTOL)
+    np.testing.assert_allclose(ds.max_stick_time.values, ref["max_stick_time"], atol=STICK_ATOL)
     np.testing.assert_array_equal(ds.stick_class.values, ref["stick_class"])
     np.testing.assert_array_equal(ds.stick_count.values, ref["stick_count"])
     np.testing.assert_array_equal(ds.brief_stick.values, ref["brief_stick"].astype(int))
-    np.testing.assert_allclose(ds.stick_fraction.values, ref["stick_fraction"], atol=1e-3)
+    np.testing.assert_allclose(ds.stick_fraction.values, ref["stick_fraction"], atol=1e-4)
     np.testing.assert_array_equal(ds.chaotic.values, ref["chaotic"].astype(int))
-    np.testing.assert_allclose(ds.divergence.values, ref["D"], rtol=0.1)
+    # D is a small difference of two trajectories (measured within 1.2 %).
+    np.testing.assert_allclose(ds.divergence.values, ref["D"], rtol=0.03)
 
 
 @pytest.mark.parametrize("name", list(PAPER))
@@ -73,11 +79,18 @@ def test_chaos_flags_match_exact_at_default_settings(name, exact, ours):
 
 @pytest.mark.parametrize("name", list(PAPER))
 def test_tight_settings_track_the_exact_solution(name, exact, ours_tight):
-    """Even on chaotic points the regularised solver converges to the exact trajectory."""
+    """Even on chaotic points the regularised solver converges to the exact trajectory:
+    at ``rtol = atol = 1e-11``, band 1e-8 the amplitudes within 1e-4 (measured at most
+    2.3e-5, at the chaotic Fig. 13), the longest stick times within 5e-4 s (2.4e-4 s),
+    the divergence within 1 % (0.4 %); at the regular points within 1e-7 and 1e-7 s
+    (measured 4e-9 and 9e-9 s)."""
     ref, ds = exact[name], ours_tight[name]
-    np.testing.assert_allclose(ds.amplitude.values, ref["A"], rtol=1e-3)
-    np.testing.assert_allclose(ds.max_stick_time.values, ref["max_stick_time"], atol=0.02)
-    np.testing.assert_allclose(ds.divergence.values, ref["D"], rtol=0.02)
+    regular = name in REGULAR
+    np.testing.assert_allclose(ds.amplitude.values, ref["A"], rtol=1e-7 if regular else 1e-4)
+    np.testing.assert_allclose(
+        ds.max_stick_time.values, ref["max_stick_time"], atol=1e-7 if regular else 5e-4
+    )
+    np.testing.assert_allclose(ds.divergence.values, ref["D"], rtol=1e-3 if regular else 0.01)
     np.testing.assert_array_equal(ds.stick_class.values, ref["stick_class"])
     np.testing.assert_array_equal(ds.chaotic.values, ref["chaotic"].astype(int))
 
@@ -116,13 +129,18 @@ def test_convergence_as_the_band_shrinks(exact):
     ]
     amp = [e[0] for e in errs]
     stick = [e[1] for e in errs]
-    assert amp[0] > amp[1] > amp[2]
-    assert stick[0] > stick[1] > stick[2]
-    assert amp[2] < amp[0] / 30 and stick[2] < stick[0] / 30
+    # The README's table: about linear in the band (measured at Fig. 9: amplitudes
+    # 2.8e-4, 5.6e-5, 1.0e-6; longest stick times 3.7e-3, 3.7e-4, 4.2e-6 s).
+    assert 1e-4 < amp[0] < 1e-3 and 1e-3 < stick[0] < 1e-2  # a visible error at 1e-2
+    assert amp[1] < amp[0] / 3 and stick[1] < stick[0] / 5
+    assert amp[2] < 3e-6 and stick[2] < 1e-5
 
 
 def test_convergence_as_the_tolerance_shrinks(exact):
     point, _ = PAPER["fig10"]
     errs = [_errors(point, exact["fig10"], rtol=tol, atol=tol) for tol in (1e-5, 1e-7, 1e-9)]
-    assert errs[2][0] < errs[0][0] / 10
-    assert errs[2][1] < errs[0][1]
+    # Measured at Fig. 10: amplitudes 1.8e-3, 2.0e-4, 2.4e-6; stick times 9.4e-3, 1.7e-3,
+    # 3.5e-7 s (README's tolerance table).
+    assert errs[0][0] < 5e-3 and errs[1][0] < 5e-4 and errs[2][0] < 1e-5
+    assert errs[0][1] < 2e-2 and errs[1][1] < 4e-3 and errs[2][1] < 2e-6
+    assert errs[2][0] < errs[1][0] / 20 < errs[0][0] / 20

@@ -12,7 +12,13 @@ from jaxtyping import Array, Float
 
 from ._base import AbstractIndicator, Variable, flags, integer, number, safe_ratio
 
-__all__ = ["OrbitTest", "hausdorff_polyline", "phase_aligned_divergence"]
+__all__ = [
+    "OrbitTest",
+    "hausdorff_polyline",
+    "periodic_divergence",
+    "phase_aligned_divergence",
+    "recurrence_period",
+]
 
 
 #: Tolerance on ``max_i D_i`` within which the alignment with the smallest ``|shift|``
@@ -95,6 +101,79 @@ def phase_aligned_divergence(
     return jnp.where(small, dev_s, dev_b), jnp.where(small, s_s, s_b)
 
 
+def periodic_divergence(
+    nominal: Float[Array, "n k"],
+    twin: Float[Array, "n k"],
+    scale: Float[Array, " k"],
+    period: Array,
+    max_shift: int,
+    refine: int = 10,
+) -> tuple[Array, Array]:
+    r"""Twin divergence after the best time shift over one period of the nominal.
+
+    Like :func:`phase_aligned_divergence`, but for a nominal that recurs with
+    ``period`` samples (traced, see :func:`recurrence_period`): the candidate shifts are
+    ``|s| <= period / 2 + 1`` (at most ``max_shift``, static), which covers every phase
+    of a periodic orbit, and each shift is compared over the whole overlap of the two
+    trajectories, ``n - |s|`` samples (at least three quarters of the window for a
+    period up to half of it), not over a common middle part. The best integer shift is
+    refined to ``1 / refine`` of a sample by linear interpolation. Returns
+    ``(D(s*), s*)`` in samples, ``twin(t) ~ nominal(t + s* dt)``.
+    """
+    n, k = nominal.shape
+    S = int(max_shift)
+    pad = jnp.full((S + 2, k), jnp.nan, nominal.dtype)
+    padded = jnp.concatenate([pad, nominal, pad])  # nominal[j] at padded[j + S + 2]
+    limit = (period // 2 + 1).astype(nominal.dtype)
+
+    def dev_at(p):
+        lo = jnp.floor(p).astype(jnp.int32)
+        w = p - lo.astype(p.dtype)
+        a = jax.lax.dynamic_slice_in_dim(padded, lo + S + 2, n, 0)
+        b = jax.lax.dynamic_slice_in_dim(padded, lo + S + 3, n, 0)
+        seg = (1 - w) * a + w * b
+        diff = jnp.where(jnp.isfinite(seg), jnp.abs(seg - twin), 0)
+        return safe_ratio(jnp.max(diff, axis=0), scale)
+
+    shifts = jnp.arange(-S, S + 1).astype(nominal.dtype)
+    devs = jax.lax.map(dev_at, shifts, batch_size=min(16, 2 * S + 1))
+    score = jnp.where(jnp.abs(shifts) <= limit, jnp.max(devs, axis=1), jnp.inf)
+    best = shifts[jnp.argmin(score)]
+    frac = jnp.linspace(-1.0, 1.0, 2 * refine + 1, dtype=nominal.dtype)
+    pos = jnp.clip(best + frac, -limit, limit)
+    fdevs = jax.vmap(dev_at)(pos)
+    i = jnp.argmin(jnp.max(fdevs, axis=1))
+    return fdevs[i], pos[i]
+
+
+def recurrence_period(
+    x: Float[Array, "n k"], scale: Float[Array, " k"], tolerance, max_lag: int
+) -> Array:
+    r"""The first recurrence of a sampled trajectory: its period in samples, or 0.
+
+    With :math:`r(L) = \max_{j, i} |x_i(j + L) - x_i(j)| / \mathrm{scale}_i` over the
+    overlap of the trajectory with itself shifted by ``L`` samples, the period is the
+    smallest ``L <= max_lag`` (static) with ``r(L) <= tolerance`` after the first ``L``
+    with ``r(L) > 0.5`` (so that a short lag, where the trajectory has hardly moved, is
+    not taken for a return). 0 when the trajectory does not recur within ``tolerance``
+    (chaotic, quasi-periodic, a transient, or a period above ``max_lag``).
+    """
+    n = x.shape[0]
+    padded = jnp.concatenate([x, jnp.zeros((max_lag, x.shape[1]), x.dtype)])
+    index = jnp.arange(n)
+
+    def r_at(lag):
+        seg = jax.lax.dynamic_slice_in_dim(padded, lag, n, 0)
+        diff = jnp.where((index < n - lag)[:, None], jnp.abs(seg - x), 0)
+        return jnp.max(safe_ratio(jnp.max(diff, axis=0), scale))
+
+    lags = jnp.arange(1, max_lag + 1)
+    r = jax.lax.map(r_at, lags, batch_size=min(32, max_lag))
+    away = jnp.cumsum(r > 0.5) > 0  # the trajectory has left its starting neighbourhood
+    back = away & (r <= tolerance)
+    return jnp.where(jnp.any(back), lags[jnp.argmax(back)], 0)
+
+
 def _points_to_polyline(points, line, block: int):
     """Distance of each point of ``points`` (m, k) to the polyline ``line`` (n, k)."""
     a = line[:-1]
@@ -139,26 +218,35 @@ class OrbitTest(AbstractIndicator):
     window).
 
     - ``metric="shift"`` (default): the nominal orbit parametrised by time, up to a
-      rigid phase shift ``tau``, ``|tau| <= max_shift * (t_end - t_transient)``
-      (default a tenth of the window, 6 s). A phase is only defined modulo the period,
-      so ``max_shift`` need only cover half the longest period expected (6 s covers
-      periods up to 12 s; the paper's oscillations have 2-4 s); a larger one shortens
-      the compared sub-window and adds candidate shifts, so a chaotic twin aligns by
-      chance more easily (at the paper's chaotic point of Fig. 7, ``(v0, T01, T02) =
-      (1.0, 30, 19.62)``, ``max_shift = 0.25`` gives ``O = (0.33, 0.24)``, regular,
-      against ``(1.29, 1.29)`` with the default). The twin's middle part of the window,
-      ``t in [t_transient + tau_max, t_end - tau_max]``, is compared with the nominal
-      at ``t + tau``:
+      rigid phase shift ``tau``. Two searches, of which the smaller divergence counts:
+
+      * short shifts ``|tau| <= max_shift * (t_end - t_transient)`` (default a tenth
+        of the window, 6 s), comparing the twin's middle part of the window,
+        ``t in [t_transient + tau_max, t_end - tau_max]``, with the nominal at
+        ``t + tau``;
+      * when the nominal recurs in the window (:func:`recurrence_period`: it comes back
+        within ``period_tolerance * A_i``, default 0.2, after a lag ``P`` of at most
+        ``max_period`` of the window, default a half), shifts over a whole period,
+        ``|tau| <= P / 2``, each compared over the whole overlap of the two
+        trajectories (:func:`periodic_divergence`). A twin on the nominal's periodic
+        orbit can lie anywhere on it: on the paper's sections such twins are shifted by
+        6-11 s on orbits of period 15-24 s (``tests/test_chaos.py``), beyond the short
+        search.
 
       .. math:: O_i = \min_\tau \max_t |x_i(t + \tau) - \tilde x_i(t)| / A_i,
 
       one ``tau`` for both oscillators (it minimises :math:`\max_i O_i`), found over
       the sample shifts and refined to a tenth of a sample by linear interpolation.
-      ``O_i <= D_i`` up to the sampling (``tau = 0`` is a candidate over a
-      sub-window) and the ``1e-3`` preference for small shifts, so the test only
-      removes false positives of the twin test: periodic motion with a phase shift
-      gives ``O_i`` near 0, while for chaotic motion no single shift aligns the twin
-      over the window.
+      A larger ``max_shift`` alone would not do: it shortens the compared sub-window
+      and adds candidate shifts, so a chaotic twin aligns by chance more easily (at the
+      paper's chaotic point of Fig. 7, ``(v0, T01, T02) = (1.0, 30, 19.62)``,
+      ``max_shift = 0.25`` gives ``O = (0.33, 0.24)``, regular, against ``(1.29,
+      1.29)`` with the default); the period search runs only where the nominal itself
+      is periodic, and keeps three quarters of the window or more. ``O_i <= D_i`` up
+      to the sampling (``tau = 0`` is a candidate) and the ``1e-3`` preference for
+      small shifts, so the test only removes false positives of the twin test:
+      periodic motion with a phase shift gives ``O_i`` near 0, while for chaotic motion
+      no single shift aligns the twin over the window.
     - ``metric="set"``: the symmetric Hausdorff distance between the two sampled
       orbits as *sets* (polylines) in the ``(x_i, x_i' A_i / V_i)`` plane (``V_i`` the
       nominal's velocity half-range over the window, so the plane is isotropic),
@@ -177,8 +265,12 @@ class OrbitTest(AbstractIndicator):
     window shows mostly as a phase drift.
 
     Outputs ``orbit_divergence`` (``O_i``, per oscillator), ``orbit_chaotic``
-    (``O_i > alpha``, the same threshold as the twin test) and ``orbit_phase_shift``
-    (``tau`` [s], per point; NaN for ``metric="set"``).
+    (``O_i > alpha``, the same threshold as the twin test), ``orbit_phase_shift``
+    (``tau`` [s], per point; NaN for ``metric="set"``) and ``orbit_period`` (the
+    nominal's first recurrence ``P`` [s] in the window; NaN where it does not recur).
+
+    **Options** (static): ``samples = 1201``, ``max_shift = 0.1``, ``metric``,
+    ``max_period = 0.5`` (0 turns the period search off), ``period_tolerance = 0.2``.
     """
 
     name: ClassVar[str] = "orbit"
@@ -186,6 +278,8 @@ class OrbitTest(AbstractIndicator):
     samples: int = eqx.field(default=1201, static=True)
     max_shift: float = eqx.field(default=0.1, static=True)
     metric: str = eqx.field(default="shift", static=True)
+    max_period: float = eqx.field(default=0.5, static=True)
+    period_tolerance: float = eqx.field(default=0.2, static=True)
 
     def resolve(self, *, t_transient, t_end, dtype):
         owner = "OrbitTest"
@@ -195,13 +289,21 @@ class OrbitTest(AbstractIndicator):
         ms = number(owner, "max_shift", self.max_shift, allow_zero=True)
         if not ms < 0.5:
             raise ValueError(f"{owner}: `max_shift` must lie in [0, 0.5), got {ms!r}.")
-        return OrbitTest(samples=samples, max_shift=ms, metric=self.metric)
+        mp = number(owner, "max_period", self.max_period, allow_zero=True)
+        if not mp <= 0.5:
+            raise ValueError(f"{owner}: `max_period` must lie in [0, 0.5], got {mp!r}.")
+        tol = number(owner, "period_tolerance", self.period_tolerance)
+        return OrbitTest(
+            samples=samples, max_shift=ms, metric=self.metric, max_period=mp, period_tolerance=tol
+        )
 
     def config(self):
         return {
             "orbit_samples": self.samples,
             "orbit_max_shift": self.max_shift,
             "orbit_metric": self.metric,
+            "orbit_max_period": self.max_period,
+            "orbit_period_tolerance": self.period_tolerance,
         }
 
     def variables(self):
@@ -233,6 +335,15 @@ class OrbitTest(AbstractIndicator):
                 },
                 per_oscillator=False,
             ),
+            Variable(
+                "orbit_period",
+                {
+                    "long_name": "first recurrence of the nominal trajectory in the window "
+                    "(NaN: none within the tolerance)",
+                    "units": "s",
+                },
+                per_oscillator=False,
+            ),
         )
 
     def twin_times(self, protocol):
@@ -246,10 +357,28 @@ class OrbitTest(AbstractIndicator):
         window = point.protocol.t_end - point.protocol.t_transient
         dtype = ys_q.dtype
         x = ys_q[:, :, 0::2]
+        dt = window / (self.samples - 1)
+        max_lag = int(self.max_period * (self.samples - 1))
+        period = (
+            recurrence_period(x[:, 0], amplitude, self.period_tolerance, max_lag)
+            if max_lag >= 2
+            else jnp.zeros((), jnp.int32)
+        )
         if self.metric == "shift":
             shift_samples = int(self.max_shift * (self.samples - 1))
             div, s = phase_aligned_divergence(x[:, 0], x[:, 1], amplitude, shift_samples)
-            tau = s * window / (self.samples - 1)
+            if max_lag >= 2:
+                # A periodic nominal: the best shift over a whole period (|s| <= P / 2).
+                div_p, s_p = periodic_divergence(
+                    x[:, 0], x[:, 1], amplitude, period, max_lag // 2 + 1
+                )
+                # Both are distances to the nominal orbit up to a shift (the short
+                # shifts over the middle of the window, the long ones over the whole
+                # overlap): the smaller one.
+                use = (period > 0) & (period // 2 + 1 > shift_samples)
+                use = use & (jnp.max(div_p) < jnp.max(div))
+                div, s = jnp.where(use, div_p, div), jnp.where(use, s_p, s)
+            tau = s * dt
         else:
             v = ys_q[:, :, 1::2]
             vhalf = 0.5 * (jnp.max(v[:, 0], axis=0) - jnp.min(v[:, 0], axis=0))
@@ -265,4 +394,5 @@ class OrbitTest(AbstractIndicator):
             "orbit_divergence": div,
             "orbit_chaotic": div > point.protocol.alpha,
             "orbit_phase_shift": jnp.asarray(tau, dtype),
+            "orbit_period": jnp.where(period > 0, period.astype(dtype) * dt, jnp.nan),
         }

@@ -129,6 +129,11 @@ class ProjectedSolver(diffrax.AbstractAdaptiveSolver):
         else:
             step = self.solver.step(terms, t0, t1, y0, args, inner_state, made_jump)
         y1_raw, y_error, dense_info, inner_state, result = step
+        # A step to a NaN or infinite state (the model's forces are not finite there) is
+        # accepted, so that the escape event stops the solve as "nonfinite", instead of
+        # being retried smaller and smaller until the step budget is spent.
+        finite = jnp.all(jnp.isfinite(y1_raw["q"]))
+        y_error = jtu.tree_map(lambda e: jnp.where(finite, e, 0), y_error)
         y1 = project(args, t1, y0, y1_raw)
         changed = jnp.any(y1["q"] != y1_raw["q"]) | jnp.any(y1["stuck"] != y1_raw["stuck"])
         inner_state = reset_fsal(inner_state, changed)
@@ -166,7 +171,13 @@ def _escaped(t, y, args: Args, **kwargs):
 
 def status_of(result: diffrax.RESULTS, state: Array) -> Array:
     """The status flag (``STATUS_MEANINGS``) of a solve from its diffrax result and its
-    final (or saved) state."""
+    final (or saved) state.
+
+    ``ok``; ``max_steps_reached`` (the step budget ran out); ``nonfinite`` (the state
+    became NaN or infinite: :class:`ProjectedSolver` accepts such a step, and the escape
+    event stops the solve); ``escaped`` (``|q| > escape_radius``); ``solver_error``
+    (any other diffrax failure).
+    """
     ok = result == diffrax.RESULTS.successful
     max_steps = result == diffrax.RESULTS.max_steps_reached
     event = result == diffrax.RESULTS.event_occurred
@@ -174,7 +185,11 @@ def status_of(result: diffrax.RESULTS, state: Array) -> Array:
     status = jnp.where(
         ok,
         jnp.where(finite, 0, 2),
-        jnp.where(max_steps, 1, jnp.where(event, jnp.where(finite, 3, 2), 4)),
+        jnp.where(
+            max_steps,
+            1,
+            jnp.where(event, jnp.where(finite, 3, 2), 4),
+        ),
     )
     return status.astype(jnp.int8)
 
