@@ -349,3 +349,49 @@ def test_main_job_other_models(tmp_path, capsys):
     assert "unknown parameter(s) ['T01']" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["--model", "single_mass", "--v0", "1,2", "--output", str(tmp_path)])
+
+
+def test_cli_ranges_and_errors():
+    import argparse
+
+    from stickslip_jax.__main__ import main, parse_range
+
+    np.testing.assert_allclose(parse_range("0.1:0.5:0.1"), [0.1, 0.2, 0.3, 0.4, 0.5])
+    np.testing.assert_allclose(parse_range("0:50:25"), [0, 25, 50])
+    np.testing.assert_allclose(parse_range("1.0,2.5"), [1.0, 2.5])
+    np.testing.assert_allclose(parse_range("3"), [3.0])
+    for bad in ("1:0:0.1", "0:1:0", "0:1", "a,b", "1::2"):
+        with pytest.raises(argparse.ArgumentTypeError, match="expected"):
+            parse_range(bad)
+    for argv in (
+        ["--section", "T03=1"],
+        ["--cpu-devices", "0"],
+        ["--blocks", "0", "--model", "chain"],
+        ["--set", "k2=1,2"],
+        ["--dtype", "float16"],
+    ):
+        with pytest.raises(SystemExit) as info:
+            main(argv)
+        assert info.value.code == 2, argv
+
+
+def test_cli_options_reach_classify_grid(tmp_path, capsys):
+    """--dtype, --rtol/--atol and the summary's counts against the Dataset."""
+    from stickslip_jax.__main__ import main
+
+    args = ["--v0", "1.0,2.5", "--T0", "0.5:30.5:30", "--no-plot", "--no-progress"]
+    args += ["--dtype", "float32", "--rtol", "1e-5", "--atol", "1e-6", "--chunk-size", "4"]
+    assert main([*args, "--output", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    with xr.open_dataset(tmp_path / "section_T02_19.62.nc") as ds:
+        assert ds.amplitude.dtype == np.float32
+        assert ds.attrs["rtol"] == 1e-5 and ds.attrs["atol"] == 1e-6
+        assert ds.attrs["dtype"] == "float32" and ds.attrs["chunk_size"] == 4
+        np.testing.assert_allclose(ds.T01.values, [0.5, 30.5])
+        c1 = int(ds.chaotic.sel(oscillator=1).sum())
+        c2 = int(ds.chaotic.sel(oscillator=2).sum())
+        both = int(ds.hyperchaotic.sum())
+        classes = ds.stick_class.sel(oscillator=2).values.ravel().tolist()
+    assert f"chaotic: oscillator 1 {c1}, oscillator 2 {c2}, both (hyper-chaotic) {both}" in out
+    counts = ", ".join(f"{m} {classes.count(k)}" for k, m in enumerate(ss.STICK_CLASS_MEANINGS))
+    assert f"stick classes, oscillator 2: {counts}" in out
