@@ -9,7 +9,8 @@ other system of :mod:`stickslip_jax.models`.
 
 import importlib.metadata
 
-from . import models as models
+# First: one JAX CPU device per core and a persistent compilation cache (``_setup``).
+from . import _setup as _setup, models as models
 from .api import (
     PAPER_SECTION_T01 as PAPER_SECTION_T01,
     PAPER_SECTION_T02 as PAPER_SECTION_T02,

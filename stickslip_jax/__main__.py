@@ -12,6 +12,7 @@ gives the paper's other section, over ``v0`` x ``T02``; ``--model single_mass`` 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import time
@@ -19,16 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ._setup import available_cores
+
 __all__ = ["MODELS", "init_cpu_devices", "main", "parse_range", "summary"]
 
 _DEVICE_COUNT_FLAG = "--xla_force_host_platform_device_count"
-
-
-def _available_cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def init_cpu_devices(n: int) -> int:
@@ -37,23 +33,18 @@ def init_cpu_devices(n: int) -> int:
     ``classify_grid`` shares its chunks between all local devices, and a CPU device
     runs its while-loop on one core, so on a CPU ``n`` devices use ``n`` cores (the
     section: about half the time with 2 devices as with 1, on 2 cores, same results;
-    benchmarks/RESULTS.md). XLA reads the device count when the backend starts,
-    so this sets ``XLA_FLAGS`` only for that moment, and does nothing when JAX has
-    already started, when ``XLA_FLAGS`` already sets a device count, or for ``n <= 1``.
-    On a GPU machine it only adds CPU devices; the GPU stays the default backend.
+    benchmarks/RESULTS.md). Importing the package already asks for one device per
+    core (``stickslip_jax._setup``); this sets ``jax_num_cpu_devices`` to ``n`` instead,
+    and does nothing when JAX has already started or when ``XLA_FLAGS`` sets a device
+    count. On a GPU machine it only changes the CPU devices; the GPU stays the default
+    backend.
     """
     import jax
 
-    old = os.environ.get("XLA_FLAGS")
-    if n > 1 and _DEVICE_COUNT_FLAG not in (old or ""):
-        os.environ["XLA_FLAGS"] = f"{old or ''} {_DEVICE_COUNT_FLAG}={n}".strip()
-    try:
-        return jax.local_device_count()
-    finally:
-        if old is None:
-            os.environ.pop("XLA_FLAGS", None)
-        else:
-            os.environ["XLA_FLAGS"] = old
+    if _DEVICE_COUNT_FLAG not in os.environ.get("XLA_FLAGS", ""):
+        with contextlib.suppress(RuntimeError):  # JAX has started: too late to change
+            jax.config.update("jax_num_cpu_devices", int(n))
+    return jax.local_device_count()
 
 
 def parse_range(text: str) -> np.ndarray:
@@ -211,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--cpu-devices",
         type=int,
-        default=_available_cores(),
+        default=available_cores(),
         help="JAX CPU devices to share the sweep between, one per core "
         "(default: the cores available, here %(default)s; 1: one device)",
     )

@@ -1,6 +1,7 @@
 """Batching: vmapped equals one-by-one, no recompilation, float32, failure isolation."""
 
 import equinox as eqx
+import jax
 import numpy as np
 import pytest
 import xarray as xr
@@ -137,14 +138,15 @@ def test_progress_counts_both_passes(monkeypatch):
             super().__call__(n, total)
 
     monkeypatch.setattr(classify_module, "Progress", Recorder)
-    ss.classify_grid(
-        v0=np.array([1.0, 1.5, 2.0]),
-        T01=np.array([10.0, 30.0]),
-        T02=19.62,
-        t_end=20.0,
-        t_transient=10.0,
-        chunk_size=5,
-    )
+    with jax.default_device(jax.devices()[0]):  # one device: chunks finish in order
+        ss.classify_grid(
+            v0=np.array([1.0, 1.5, 2.0]),
+            T01=np.array([10.0, 30.0]),
+            T02=19.62,
+            t_end=20.0,
+            t_transient=10.0,
+            chunk_size=5,
+        )
     (bar,) = bars
     assert sum(bar.calls) == 6
     # Chunks of 5 and 1: the first pass counts int(0.4 * 5) = 2 points, the second the

@@ -80,7 +80,7 @@ def test_memory_budget_sets_the_chunk_size():
     # A chain of 4 blocks needs twice the memory per point of the paper's 2 masses.
     chain = ss.classify_grid(
         models.SpringBlockChain(4),
-        v0=np.linspace(0.5, 1.0, 4),
+        v0=np.linspace(0.5, 1.0, 8),  # 8 points: a share per device >= 4
         t_end=2.0,
         t_transient=1.0,
         memory_budget=6 * BYTES_PER_POINT,

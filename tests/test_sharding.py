@@ -9,6 +9,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
@@ -121,24 +122,26 @@ def test_two_devices_give_the_results_of_one(tmp_path):
     assert proc.returncode == 0, proc.stderr
     got = json.loads(proc.stdout.strip().splitlines()[-1])
 
-    # This process has one device.
-    assert batch_runner(nominal_batch).n_devices == 1
-    assert chunk_size_for(10, None, 2**30) == 10
-    ds = ss.classify_grid(**KW)
+    # This process on one of its devices.
+    with jax.default_device(jax.devices()[0]):
+        assert batch_runner(nominal_batch).n_devices == 1
+        assert chunk_size_for(10, None, 2**30) == 10
+        ds = ss.classify_grid(**KW)
+        tr = ss.simulate(**SIM)
     for name in ds.data_vars:
         want = ds[name].values.ravel()
         if name in FLOATS:
             np.testing.assert_allclose(got[name], want, rtol=1e-12, atol=0)
         else:
             np.testing.assert_array_equal(got[name], want)
-    tr = ss.simulate(**SIM)
     np.testing.assert_allclose(got["position"], tr.position.values.ravel(), rtol=1e-12, atol=0)
     np.testing.assert_array_equal(got["stuck"], tr.stuck.values.ravel())
 
 
 def test_single_device_runner():
-    runner = batch_runner(nominal_batch)
-    assert runner is batch_runner(nominal_batch)  # cached: no recompilation
+    device = jax.devices()[0]
+    runner = batch_runner(nominal_batch, (device,))
+    assert runner is batch_runner(nominal_batch, (device,))  # cached: no recompilation
     assert runner.n_devices == 1
     assert runner.fn is nominal_batch
     assert runner.map([], ()) == []

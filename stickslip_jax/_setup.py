@@ -1,0 +1,121 @@
+"""JAX's CPU devices and compilation cache, configured when the package is imported
+(importing this module does it).
+
+**All cores by default.** A JAX CPU device runs a computation on one core, and
+``classify_grid`` shares its chunks between all local devices, so on a CPU the package
+asks JAX for one CPU device per available core (``jax_num_cpu_devices``) when it is
+imported before JAX's backend has started: a script or a notebook that calls
+``classify_grid`` uses every core with nothing set by hand (on the paper's section,
+2 cores: 2.9x faster than one device; benchmarks/RESULTS.md, section N). Results do not
+depend on the number of devices (bit for bit; tests/test_sharding.py).
+
+- ``STICKSLIP_JAX_CPU_DEVICES``: ``auto`` (default: the cores available to the process),
+  a number, or ``off`` (leave JAX's setting alone).
+- A device count the user chose is kept: ``jax.config.update("jax_num_cpu_devices", N)``
+  or ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` before the import.
+- If JAX has already started with one CPU device on a machine with more cores (a JAX
+  computation ran before the import), a warning says so once, with the line that
+  fixes it.
+
+On a GPU or TPU machine the CPU devices are not used by default (sweeps run on the
+default backend's devices); the setting costs nothing there.
+
+**Compilation cache.** JAX's persistent compilation cache keeps compiled executables
+across processes, so that a new process (a notebook kernel, the next run of a script)
+does not compile the sweep again: ``STICKSLIP_JAX_COMPILATION_CACHE`` is a directory
+(default ``~/.cache/stickslip_jax/jax``) or ``off``; a cache the user configured
+(``jax_compilation_cache_dir`` / ``JAX_COMPILATION_CACHE_DIR``) is kept.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+
+import jax
+
+__all__ = ["CACHE_ENV", "CPU_DEVICES_ENV", "available_cores", "configure"]
+
+CPU_DEVICES_ENV = "STICKSLIP_JAX_CPU_DEVICES"
+CACHE_ENV = "STICKSLIP_JAX_COMPILATION_CACHE"
+_FLAG = "--xla_force_host_platform_device_count"
+_warned = False
+
+
+def available_cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _requested() -> int | None:
+    setting = os.environ.get(CPU_DEVICES_ENV, "auto").strip().lower()
+    if setting in ("off", "none", "no", "false", ""):
+        return None
+    if setting == "auto":
+        return available_cores()
+    try:
+        n = int(setting)
+    except ValueError:
+        raise ValueError(
+            f"{CPU_DEVICES_ENV} must be 'auto', 'off' or a positive integer, got {setting!r}."
+        ) from None
+    if n < 1:
+        raise ValueError(f"{CPU_DEVICES_ENV} must be a positive integer, got {n}.")
+    return n
+
+
+def configure_cpu_devices() -> None:
+    """Ask JAX for one CPU device per core (see the module docstring)."""
+    global _warned
+    n = _requested()
+    if n is None:
+        return
+    user_set = jax.config.jax_num_cpu_devices != -1 or _FLAG in os.environ.get("XLA_FLAGS", "")
+    if user_set:
+        return
+    try:
+        jax.config.update("jax_num_cpu_devices", n)
+    except RuntimeError:  # the backend has started: too late to change
+        if (
+            not _warned
+            and n > 1
+            and jax.default_backend() == "cpu"
+            and jax.local_device_count() == 1
+        ):
+            _warned = True
+            warnings.warn(
+                f"JAX was started before stickslip_jax was imported, with one CPU device; "
+                f"sweeps will use 1 of the {available_cores()} cores. Import stickslip_jax "
+                f"before running anything with JAX, or put "
+                f'`jax.config.update("jax_num_cpu_devices", {available_cores()})` right '
+                "after `import jax` (and restart the kernel).",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+
+
+def configure_compilation_cache() -> None:
+    """Turn JAX's persistent compilation cache on (see the module docstring)."""
+    setting = os.environ.get(CACHE_ENV, "").strip()
+    if setting.lower() == "off" or jax.config.jax_compilation_cache_dir:
+        return
+    path = (
+        Path(setting).expanduser() if setting else Path.home() / ".cache" / "stickslip_jax" / "jax"
+    )
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return  # no writable cache: compile as usual
+    jax.config.update("jax_compilation_cache_dir", str(path))
+
+
+def configure() -> None:
+    configure_cpu_devices()
+    configure_compilation_cache()
+
+
+configure()  # when the package is imported, before anything runs on JAX
