@@ -25,13 +25,16 @@ from .api import (
 from .indicators import (
     INDICATOR_NAMES as INDICATOR_NAMES,
     STICK_CLASS_MEANINGS as STICK_CLASS_MEANINGS,
+    VERDICT_MEANINGS as VERDICT_MEANINGS,
     AbstractIndicator as AbstractIndicator,
+    EnsembleTest as EnsembleTest,
     LyapunovExponent as LyapunovExponent,
     OrbitTest as OrbitTest,
     PointContext as PointContext,
     TwinTest as TwinTest,
     Variable as Variable,
     ZeroOneTest as ZeroOneTest,
+    ensemble_directions as ensemble_directions,
     lyapunov_exponent as lyapunov_exponent,
     zero_one_test as zero_one_test,
 )

@@ -236,6 +236,7 @@ def _mesh_codes(mesh: QuadMesh) -> np.ndarray:
 PUBLIC_NAMES = {
     "PlotResult",
     "plot_chaos_map",
+    "plot_chaos_probability_map",
     "plot_chaos_congruence",
     "plot_chaos_strips",
     "plot_stick_class_map",
@@ -320,6 +321,62 @@ def test_chaos_map_counts_and_failed(oscillator):
     # failed cells are hatched
     poly = artists["failed"]
     assert isinstance(poly, PolyCollection) and len(poly.get_paths()) == 2 and poly.get_hatch()
+
+
+def _with_probability(ds: xr.Dataset, n_twins: int = 8) -> xr.Dataset:
+    """``ds`` plus the twin ensemble's ``chaos_probability`` and ``chaos_verdict``."""
+    rng = np.random.default_rng(1)
+    dims = ds.chaotic.dims
+    p = rng.integers(0, n_twins + 1, ds.chaotic.shape) / n_twins
+    p.reshape(-1, p.shape[-1])[0] = 0.5  # at least one uncertain cell per oscillator
+    verdict = np.where(p <= 0.1, 0, np.where(p >= 0.9, 2, 1)).astype(np.int8)
+    failed = (ds.status != 0).values[..., None]
+    p = np.where(failed, np.nan, p)
+    verdict = np.where(failed, 0, verdict)
+    ds = ds.copy()
+    ds["chaos_probability"] = (dims, p, {"long_name": "chaos probability", "units": "1"})
+    ds["chaos_verdict"] = (
+        dims,
+        verdict,
+        {
+            "long_name": "verdict",
+            "units": "1",
+            "flag_values": np.arange(3, dtype=np.int8),
+            "flag_meanings": "regular uncertain chaotic",
+        },
+    )
+    return ds
+
+
+@pytest.mark.parametrize("oscillator", [1, 2])
+def test_chaos_probability_map(oscillator):
+    ds = _with_probability(make_grid())
+    fig, ax, artists = plotting.plot_chaos_probability_map(ds, oscillator)
+    assert ax.figure is fig
+    sel = ds.sel(oscillator=oscillator).transpose("T01", "v0")
+    failed = (sel.status != 0).values
+    np.testing.assert_array_equal(
+        _mesh_codes(artists["mesh"]), np.where(failed, np.nan, sel.chaos_probability.values)
+    )
+    assert artists["mesh"].norm.vmin == 0 and artists["mesh"].norm.vmax == 1
+    # circles exactly at the uncertain cells that did not fail
+    want = sel.where((sel.chaos_verdict == 1) & (sel.status == 0))
+    jj, ii = np.nonzero(np.isfinite(want.chaos_probability.values))
+    expected = sorted(zip(sel.v0.values[ii], sel.T01.values[jj], strict=True))
+    got = sorted(map(tuple, artists["uncertain"].get_offsets().tolist()))
+    assert got == expected and len(got) >= 1
+    poly = artists["failed"]
+    assert isinstance(poly, PolyCollection) and len(poly.get_paths()) == 2
+    assert "chaos probability" in ax.get_title()
+    assert artists["colorbar"] is not None
+    _, _, plain = plotting.plot_chaos_probability_map(
+        ds.drop_vars("chaos_verdict"), oscillator, mark_uncertain=False, legend=False
+    )
+    assert plain["uncertain"] is None and plain["colorbar"] is None
+    with pytest.raises(ValueError, match="chaos_verdict"):
+        plotting.plot_chaos_probability_map(ds.drop_vars("chaos_verdict"), oscillator)
+    with pytest.raises(ValueError, match="chaos_probability"):
+        plotting.plot_chaos_probability_map(make_grid())
 
 
 def test_chaos_map_image_and_edges():

@@ -25,6 +25,10 @@ KW = {
     "t_end": 20.0,
     "t_transient": 10.0,
     "chunk_size": 3,
+    # The twin ensemble (``ss.EnsembleTest(n_twins=...)``, see ``_ensemble``): its
+    # directions come from its seed alone, the same on any device. (The twin test's
+    # device invariance is checked by the chunk loop in SCRIPT.)
+    "n_twins": 4,
 }
 SIM = {"v0": [1.0, 2.0, 3.0], "T01": 30.0, "T02": 19.62, "t_end": 4.0, "dt_save": 0.5}
 FLOATS = ("amplitude", "divergence", "max_stick_time", "stick_fraction")
@@ -44,6 +48,7 @@ SCRIPT = textwrap.dedent(
         template_of)
 
     kw, sim, store = json.loads(sys.argv[1]), json.loads(sys.argv[2]), sys.argv[3]
+    kw["indicators"] = (ss.EnsembleTest(n_twins=kw.pop("n_twins")),)
     devices = jax.local_devices()
     assert len(devices) == 2, devices
     assert batch_runner(nominal_batch).n_devices == 2
@@ -93,7 +98,8 @@ SCRIPT = textwrap.dedent(
 
     ds = ss.classify_grid(**kw)
     stored = ss.classify_grid(**kw, store=store)
-    assert np.array_equal(ds.divergence.values, stored.divergence.values)
+    for name in ("amplitude", "chaos_probability", "divergence_median"):
+        assert np.array_equal(ds[name].values, stored[name].values), name
     tr = ss.simulate(**sim)
     print(json.dumps({
         **{k: np.asarray(ds[k].values).ravel().tolist() for k in ds.data_vars},
@@ -124,7 +130,8 @@ def test_two_devices_give_the_results_of_one(tmp_path):
     # This process has one device.
     assert batch_runner(nominal_batch).n_devices == 1
     assert chunk_size_for(10, None, 2**30) == 10
-    ds = ss.classify_grid(**KW)
+    kw = {k: v for k, v in KW.items() if k != "n_twins"}
+    ds = ss.classify_grid(**kw, indicators=(ss.EnsembleTest(n_twins=KW["n_twins"]),))
     for name in ds.data_vars:
         want = ds[name].values.ravel()
         if name in FLOATS:

@@ -9,6 +9,13 @@ from ._base import (
     safe_ratio as safe_ratio,
 )
 from ._benettin import lyapunov_exponent as lyapunov_exponent
+from ._ensemble import (
+    VERDICT_MEANINGS as VERDICT_MEANINGS,
+    EnsembleTest as EnsembleTest,
+    ensemble_directions as ensemble_directions,
+    ensemble_offsets as ensemble_offsets,
+    natural_frequencies as natural_frequencies,
+)
 from ._lyapunov import LyapunovExponent as LyapunovExponent
 from ._orbit import (
     OrbitTest as OrbitTest,

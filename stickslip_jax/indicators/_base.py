@@ -50,9 +50,9 @@ class Variable:
     - ``name``; ``attrs``: CF attributes (``long_name`` and ``units`` at least).
     - ``per_oscillator``: whether it has the ``oscillator`` dimension (a trailing axis
       of size ``n`` in the indicator's output), else one value per point.
-    - ``kind``: ``"float"`` (NaN where the point's solves failed), ``"flag"`` (0/1,
-      0 where they failed), or ``"status"`` (a status flag of the indicator's own
-      solve, never masked).
+    - ``kind``: ``"float"`` (NaN where the point's solves failed), ``"flag"`` (0/1 or
+      another small category, int8, 0 where they failed), or ``"status"`` (a status
+      flag of the indicator's own solve, never masked).
     """
 
     name: str

@@ -222,7 +222,7 @@ def twin_pass(
         return jnp.where(failed, nan, a)
 
     def flag(a):
-        return jnp.where(failed, False, a).astype(jnp.int8)
+        return jnp.where(failed, jnp.int8(0), jnp.asarray(a).astype(jnp.int8))
 
     result = {
         "amplitude": fl(amplitude),

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from ._base import AbstractIndicator, Variable
+from ._ensemble import EnsembleTest
 from ._lyapunov import LyapunovExponent
 from ._orbit import OrbitTest
 from ._twin import TwinTest
@@ -28,6 +29,7 @@ _BUILTIN: dict[str, type[AbstractIndicator]] = {
     "lyapunov": LyapunovExponent,
     "orbit": OrbitTest,
     "zero_one": ZeroOneTest,
+    "ensemble": EnsembleTest,
 }
 
 #: Names of the built-in indicators, in the order they are computed and listed.

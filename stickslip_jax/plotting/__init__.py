@@ -11,6 +11,8 @@ paper's two, chains of blocks):
 * Figures 5-6 -- domains of stick-slip / slip-slip motion classified by the maximum stick
   ("adhesion") time, with crosses where condition (5) holds although
   ``max dt_st < 0.5``, :func:`plot_stick_class_map`;
+* the twin ensemble's chaos probability with the uncertain points circled,
+  :func:`plot_chaos_probability_map`;
 * one-parameter sweeps (e.g. a single mass over ``v0``) as one coloured strip per
   oscillator, :func:`plot_chaos_strips` and :func:`plot_stick_class_strips`;
 * all of it at once, one column per oscillator (or strips for a 1-D sweep),
@@ -36,7 +38,8 @@ regular, chaotic or in any stick class.  Cells without data (NaN) are left blank
 Phase portraits draw the orbit thin and dark and the stick segments thick and orange.
 
 Layout: ``_common`` (result type, styles, oscillator selection), ``_grid`` (cells and the
-categorical mesh), ``_maps`` (chaos and stick-class maps), ``_strips`` (the same as strips
+categorical mesh), ``_maps`` (chaos and stick-class maps), ``_probability``
+(the chaos-probability map), ``_strips`` (the same as strips
 of a 1-D sweep), ``_classification`` (congruence map, summary figure), ``_trajectories``
 (phase portraits, time series).
 """
@@ -50,6 +53,7 @@ from ._maps import (
     plot_chaos_map as plot_chaos_map,
     plot_stick_class_map as plot_stick_class_map,
 )
+from ._probability import plot_chaos_probability_map as plot_chaos_probability_map
 from ._strips import (
     plot_chaos_strips as plot_chaos_strips,
     plot_stick_class_strips as plot_stick_class_strips,
@@ -63,6 +67,7 @@ __all__ = [
     "PlotResult",
     "plot_chaos_congruence",
     "plot_chaos_map",
+    "plot_chaos_probability_map",
     "plot_chaos_strips",
     "plot_classification",
     "plot_phase_portrait",

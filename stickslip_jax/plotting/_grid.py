@@ -184,6 +184,29 @@ def cell_positions(
     return xs, ys
 
 
+def hatch_cells(
+    ax: Axes, xe: np.ndarray, ye: np.ndarray, cells: np.ndarray, zorder: float
+) -> PolyCollection | None:
+    """The failed-cell hatch over the cells where ``cells`` (``(ny, nx)``) is True."""
+    if not cells.any():
+        return None
+    jj, ii = np.nonzero(cells)
+    verts = [
+        [(xe[i], ye[j]), (xe[i + 1], ye[j]), (xe[i + 1], ye[j + 1]), (xe[i], ye[j + 1])]
+        for j, i in zip(jj, ii, strict=True)
+    ]
+    coll = PolyCollection(
+        verts,
+        facecolors="none",
+        edgecolors=FAILED_HATCH_COLOR,
+        linewidths=0.0,
+        hatch=FAILED_HATCH,
+        zorder=zorder,
+    )
+    ax.add_collection(coll, autolim=False)
+    return coll
+
+
 def categorical_mesh(
     ax: Axes,
     grid: xr.Dataset,
@@ -224,23 +247,7 @@ def categorical_mesh(
         ax.set_ylim(ye[0], ye[-1])
         ax.set_ylabel(axis_label(grid[y], str(y)))
 
-    failed = codes == failed_code
-    failed_coll = None
-    if failed.any():
-        jj, ii = np.nonzero(failed)
-        verts = [
-            [(xe[i], ye[j]), (xe[i + 1], ye[j]), (xe[i + 1], ye[j + 1]), (xe[i], ye[j + 1])]
-            for j, i in zip(jj, ii, strict=True)
-        ]
-        failed_coll = PolyCollection(
-            verts,
-            facecolors="none",
-            edgecolors=FAILED_HATCH_COLOR,
-            linewidths=0.0,
-            hatch=FAILED_HATCH,
-            zorder=mesh.get_zorder() + 0.1,
-        )
-        ax.add_collection(failed_coll, autolim=False)
+    failed_coll = hatch_cells(ax, xe, ye, codes == failed_code, mesh.get_zorder() + 0.1)
 
     categories = [(k, labels[k], to_rgba(colors[k])) for k in range(n)]
     handles: list[Any] = []

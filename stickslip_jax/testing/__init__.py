@@ -34,6 +34,7 @@ from ._convert import (
     Params as Params,
     exact_system as exact_system,
 )
+from ._ensemble import reference_ensemble as reference_ensemble
 from ._exact import (
     ExactSolution as ExactSolution,
     Segment as Segment,

@@ -1,0 +1,164 @@
+"""The chaos-probability map of the twin ensemble (``indicators=("ensemble",)``), with
+the points of an uncertain verdict marked."""
+
+from __future__ import annotations
+
+from collections.abc import Hashable
+from typing import Any
+
+import numpy as np
+import xarray as xr
+from matplotlib.axes import Axes
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+
+from ._common import (
+    CIVIDIS,
+    FAILED_COLOR,
+    FAILED_HATCH,
+    FAILED_HATCH_COLOR,
+    PlotResult,
+    axis_label,
+    flag_info,
+    new_axes,
+    oscillator_values,
+    require_vars,
+    resolve_oscillator,
+    select_oscillators,
+    with_oscillator_coord,
+)
+from ._grid import cell_edges, cell_positions, failed_mask, hatch_cells, map_title, prepare_grid
+
+__all__ = ["plot_chaos_probability_map"]
+
+
+def plot_chaos_probability_map(
+    ds: xr.Dataset,
+    oscillator: Any = None,
+    *,
+    x: Hashable | None = None,
+    y: Hashable | None = None,
+    ax: Axes | None = None,
+    mark_uncertain: bool = True,
+    title: str | None = None,
+    legend: bool = True,
+) -> PlotResult:
+    """Map of the chaos probability of one oscillator (the twin ensemble's
+    ``chaos_probability``), from 0 (every twin regular, light) to 1 (every twin chaotic,
+    dark), with the cells of an uncertain ``chaos_verdict`` marked by open circles.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Output of ``classify_grid(..., indicators=(..., "ensemble"))`` with
+        ``chaos_probability`` and (for the circles) ``chaos_verdict``; ``status``
+        where present.
+    oscillator, x, y, ax, title
+        As in :func:`plot_chaos_map`.
+    mark_uncertain : bool, default True
+        Circle the cells whose ``chaos_verdict`` is ``uncertain``.
+    legend : bool, default True
+        Legend (uncertain, failed) and colour bar to the right of the axes.
+
+    Returns
+    -------
+    PlotResult
+        ``artists["mesh"]`` is the QuadMesh of the probabilities (NaN where the
+        integration failed), ``artists["uncertain"]`` the PathCollection of circles
+        (offsets: the ``(x, y)`` of the uncertain cells) or None,
+        ``artists["failed"]`` the hatched overlay or None, ``artists["colorbar"]``.
+    """
+    needed = ["chaos_probability"] + (["chaos_verdict"] if mark_uncertain else [])
+    require_vars(ds, needed, "plot_chaos_probability_map")
+    ds = with_oscillator_coord(ds)
+    osc = resolve_oscillator(oscillator_values(ds), oscillator)
+    variables = {name: select_oscillators(ds, name, osc) for name in needed}
+    grid, x, y, extra = prepare_grid(ds, variables, x, y)
+    prob = grid["chaos_probability"].values.astype(float)
+    failed = failed_mask(grid, prob.shape)
+    prob = np.where(failed, np.nan, prob)
+
+    fig, ax = new_axes(ax, (7.0, 4.2))
+    xe = cell_edges(grid[x].values, x)
+    ye = cell_edges(grid[y].values, y)
+    cmap = CIVIDIS.reversed().with_extremes(bad=FAILED_COLOR)
+    data = np.ma.masked_invalid(prob)
+    mesh = ax.pcolormesh(xe, ye, data, cmap=cmap, vmin=0.0, vmax=1.0, shading="flat")
+    ax.set_xlim(xe[0], xe[-1])
+    ax.set_ylim(ye[0], ye[-1])
+    ax.set_xlabel(axis_label(grid[x], str(x)))
+    ax.set_ylabel(axis_label(grid[y], str(y)))
+    failed_coll = hatch_cells(ax, xe, ye, failed, mesh.get_zorder() + 0.1)
+
+    uncertain = None
+    handles: list[Any] = []
+    if mark_uncertain:
+        values, meanings = flag_info(ds["chaos_verdict"], 3)
+        code = values[meanings.index("uncertain")] if "uncertain" in meanings else 1
+        cells = (
+            np.nan_to_num(grid["chaos_verdict"].values.astype(float), nan=-1) == code
+        ) & ~failed
+        xs, ys = cell_positions(grid, x, y, cells)
+        bbox = ax.get_window_extent()
+        cell_pt = min(bbox.width / prob.shape[1], bbox.height / prob.shape[0]) * 72 / fig.dpi
+        size = float(np.clip(0.6 * cell_pt, 2.0, 8.0)) ** 2
+        uncertain = ax.scatter(
+            xs,
+            ys,
+            s=size,
+            marker="o",
+            facecolors="none",
+            edgecolors="#e69f00",
+            linewidths=0.9,
+            zorder=3,
+            label="uncertain",
+        )
+        handles.append(
+            Line2D(
+                [],
+                [],
+                ls="none",
+                marker="o",
+                mfc="none",
+                mec="#e69f00",
+                label=f"uncertain verdict ({int(cells.sum())})",
+            )
+        )
+    if failed.any():
+        handles.append(
+            Patch(
+                facecolor=FAILED_COLOR,
+                edgecolor=FAILED_HATCH_COLOR,
+                hatch=FAILED_HATCH,
+                lw=0.5,
+                label=f"failed (status != 0) ({int(failed.sum())})",
+            )
+        )
+    colorbar = fig.colorbar(mesh, ax=ax, pad=0.02) if legend else None
+    if colorbar is not None:
+        colorbar.set_label("chaos probability (fraction of twins with D > alpha)")
+    leg = None
+    if legend and handles:
+        leg = ax.legend(
+            handles=handles,
+            loc="upper left",
+            bbox_to_anchor=(0.0, -0.14),
+            fontsize="small",
+            frameon=False,
+            ncol=2,
+        )
+    if title is None:
+        title = map_title("chaos probability", osc, grid, x, y, extra)
+    ax.set_title(title, fontsize="medium")
+    return PlotResult(
+        fig,
+        ax,
+        {
+            "mesh": mesh,
+            "uncertain": uncertain,
+            "failed": failed_coll,
+            "colorbar": colorbar,
+            "legend": leg,
+            "oscillators": [osc],
+        },
+    )
