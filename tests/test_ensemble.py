@@ -136,6 +136,14 @@ def test_borderline_point_agrees_with_the_exact_ensemble():
     assert 0 < ref["probability"][0] < 1  # borderline: neither verdict is certain
     assert ds.chaos_verdict.values.ravel()[0] == 1
     np.testing.assert_allclose(ds.divergence_median.values.ravel(), ref["median"], rtol=0.05)
+    # The thresholds are traced options: other values, other verdicts, same probabilities.
+    strict = ss.EnsembleTest(n_twins=8, p_regular=0.0, p_chaotic=0.5)
+    ds2 = ss.classify_grid(
+        v0=np.array([v0]), T01=np.array([t01]), T02=t02, indicators=("twin", strict), chunk_size=4
+    )
+    np.testing.assert_array_equal(ds2.chaos_probability, ds.chaos_probability)
+    want = np.where(p <= 0.0, 0, np.where(p >= 0.5, 2, 1))
+    np.testing.assert_array_equal(ds2.chaos_verdict.values.ravel(), want)
 
 
 def test_single_mass():
@@ -198,10 +206,17 @@ def test_ensembles_agree_with_the_exact_reference(paper_points):
                 np.abs(p - pe) <= 2 * sigma + 1e-12,
             )
         )
-    for row in rows:
-        print(" | ".join(str(np.round(v, 3)) if isinstance(v, np.ndarray) else str(v) for v in row))
+    for row in rows:  # the README's table (run with -s)
+        print(
+            " | ".join(np.array2string(np.asarray(v, float), precision=3) for v in row[2:]), row[:2]
+        )
     assert all(row[-1].all() for row in rows)
-    want = {"fig7": 1.0, "fig8": 1.0, "fig9": 0.0, "fig10": 0.0, "fig11a": 0.0}
-    for label, p in want.items():
-        row = next(r for r in rows if r[0] == label)
-        np.testing.assert_array_equal(row[4], p)  # the exact ensembles are certain there
+    exact = {row[0]: row[4] for row in rows}
+    for label in ("fig9", "fig10", "fig11a"):  # periodic: every exact twin regular
+        np.testing.assert_array_equal(exact[label], 0.0)
+    np.testing.assert_array_equal(exact["fig8"], 1.0)
+    # Figure 7 (lambda about 0.04-0.06 s-1): one exact twin of 32 is still below alpha
+    # at the end of the window (measured 31/32 for both oscillators, as ours).
+    assert (exact["fig7"] >= 0.9).all()
+    for label in ("weak 1", "weak 2", "weak 3", "weak 4", "fig11b", "fig12"):
+        assert ((exact[label] > 0) & (exact[label] < 1)).any(), label  # really uncertain

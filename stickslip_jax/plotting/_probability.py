@@ -108,8 +108,8 @@ def plot_chaos_probability_map(
             s=size,
             marker="o",
             facecolors="none",
-            edgecolors="#e69f00",
-            linewidths=0.9,
+            edgecolors="#d40000",
+            linewidths=1.2,
             zorder=3,
             label="uncertain",
         )
@@ -120,7 +120,7 @@ def plot_chaos_probability_map(
                 ls="none",
                 marker="o",
                 mfc="none",
-                mec="#e69f00",
+                mec="#d40000",
                 label=f"uncertain verdict ({int(cells.sum())})",
             )
         )
