@@ -94,6 +94,16 @@ class EnsembleTest(AbstractIndicator):
     ``chaotic`` where ``p_i >= p_chaotic``, else ``uncertain``; and the solve's
     ``ensemble_status``.
 
+    **Cost** (``benchmarks/ensemble_cost.py``, 48 section points, CPU time): about 0.6
+    twin tests per twin, 19x the twin test alone for 32 twins. One solve of all
+    ``1 + n_twins`` copies (one step-size sequence) was measured 3.4-4.5x slower than
+    the vmapped pairs: it needs the steps of every copy's stick transitions. The point's
+    ``n_steps`` does not count the ensemble's steps.
+
+    **Validation:** at the paper's named points and four weakly chaotic points the
+    probabilities agree with the exact reference's ensembles (same offsets,
+    :func:`stickslip_jax.testing.reference_ensemble`) within twice their binomial error.
+
     **Options:** ``n_twins`` (static, default 32), ``seed`` (static, default 0),
     ``p_regular`` (default 0.1), ``p_chaotic`` (default 0.9), ``velocity_scale``
     (default ``None``: the natural frequencies).
