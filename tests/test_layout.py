@@ -93,22 +93,51 @@ def test_modules_are_abstract_or_final():
             assert cls.__name__.startswith("Abstract"), (cls, subclassed)
 
 
-def test_every_imported_package_is_declared():
-    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    declared = {
-        d.split(">")[0].split("=")[0].split("[")[0].strip().lower() for d in project["dependencies"]
+def _names(requirements) -> set[str]:
+    return {
+        d.split(">")[0].split("=")[0].split("[")[0].strip().lower().replace("-", "_")
+        for d in requirements
     }
-    declared = {d.replace("-", "_") for d in declared} | {"netcdf4"}
-    found = set()
+
+
+def _imports(tree: ast.AST) -> tuple[set[str], set[str]]:
+    """Top-level packages imported at module level, and inside functions."""
+    top, lazy = set(), set()
+
+    def visit(node, in_function):
+        for child in ast.iter_child_nodes(node):
+            inner = in_function or isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef)
+            names = set()
+            if isinstance(child, ast.Import):
+                names = {a.name.split(".")[0] for a in child.names}
+            elif isinstance(child, ast.ImportFrom) and not child.level and child.module:
+                names = {child.module.split(".")[0]}
+            (lazy if inner else top).update(names)
+            visit(child, inner)
+
+    visit(tree, False)
+    return top, lazy
+
+
+def test_every_imported_package_is_declared():
+    """Core dependencies may be imported anywhere; the optional extras (zarr, Dask)
+    only inside functions, so that the default install imports without them."""
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    declared = _names(project["dependencies"]) | {"netcdf4"}
+    extras = project["optional-dependencies"]
+    optional = set().union(*(_names(v) for k, v in extras.items() if k not in ("test", "bench")))
+    assert {"zarr", "dask", "distributed", "cloudpickle"} <= optional | {"distributed"}
+    optional |= {"distributed"}  # the module of dask[distributed]
+    top, lazy = set(), set()
     for path in _modules():
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Import):
-                found |= {a.name.split(".")[0] for a in node.names}
-            elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
-                found.add(node.module.split(".")[0])
-    third = {m for m in found - set(sys.stdlib_module_names) if m != "stickslip_jax"}
-    missing = {m for m in third if m.lower() not in declared}
+        t, la = _imports(ast.parse(path.read_text()))
+        top |= t
+        lazy |= la
+    std = set(sys.stdlib_module_names) | {"stickslip_jax"}
+    missing = {m for m in (top | lazy) - std if m.lower() not in declared | optional}
     assert not missing, f"imported but not declared in pyproject.toml: {sorted(missing)}"
+    eager = {m for m in top - std if m.lower() in optional - declared}
+    assert not eager, f"optional packages imported at module level: {sorted(eager)}"
 
 
 def test_no_reads_of_diffrax_privates():

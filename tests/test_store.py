@@ -427,20 +427,22 @@ def test_progress_lines():
         bar(10, 1000)
     bar.finish("1000 points: ok 1000")
     lines = log.getvalue().splitlines()
-    assert len(lines) == 3  # first chunk, end, summary
-    assert lines[0].startswith("[sweep] 10/1000 points (1%)")
-    assert "points/s" in lines[0] and "ETA" in lines[0]
-    assert lines[1].startswith("[sweep] 1000/1000 points (100%)")
-    assert lines[2] == "[sweep] 1000 points: ok 1000"
+    assert len(lines) == 4, lines  # start, first chunk, end, summary
+    assert lines[0].startswith("sweep:   0%") and "0/1000" in lines[0]
+    assert lines[1].startswith("sweep:   1%") and "10/1000" in lines[1]
+    assert lines[2].startswith("sweep: 100%") and "1000/1000" in lines[2]
+    assert "points/s" in lines[2]
+    assert lines[3] == "[sweep] 1000 points: ok 1000"
 
     tty = _Tty()
     bar = Progress(4, stream=tty, refresh=0.0)
     bar.start(4, initial=2)
     bar(1)
     bar(1)
+    bar.finish()
     text = tty.getvalue()
     assert "resuming: 2/4 points already done" in text
-    assert "\r[stickslip_jax] |###############     | 3/4" in text
+    assert "\rstickslip_jax:  75%" in text and "3/4" in text
     assert text.endswith("\n")
 
     quiet = io.StringIO()
@@ -448,3 +450,20 @@ def test_progress_lines():
     bar(4)
     bar.finish("done")
     assert quiet.getvalue() == ""
+
+
+def test_progress_rate_excludes_compilation():
+    """The first chunk (compilation) and compile time reported later by JAX are not in
+    the rate: 0.45 s of compilation in 0.5 s between two reports leaves the rate high."""
+    import jax.monitoring
+
+    log = io.StringIO()
+    bar = Progress(1000, stream=log, log_interval=0.0)
+    bar(10)  # the first chunk: the clock starts here
+    time.sleep(0.5)
+    jax.monitoring.record_event_duration_secs("/jax/core/compile/backend_compile_duration", 0.45)
+    bar(10)
+    assert bar.rate > 40.0  # 10 points in ~0.05 s, not in 0.5 s (20 points/s)
+    eta = log.getvalue().splitlines()[-1]
+    assert re.search(r"<00:0\d,", eta), eta  # ETA seconds, not minutes
+    bar.finish()

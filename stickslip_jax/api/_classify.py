@@ -76,6 +76,7 @@ def classify_grid(
     indicators=("twin",),
     progress: bool = False,
     store=None,
+    client=None,
     **parameters,
 ) -> xr.Dataset:
     r"""Classify chaotic/regular and stick-slip/slip-slip motion over a parameter grid.
@@ -133,14 +134,22 @@ def classify_grid(
       (:class:`~stickslip_jax.ZeroOneTest`, ``zero_one`` and ``zero_one_status``); a
       user's :class:`~stickslip_jax.AbstractIndicator` subclass is used as it is.
       Without ``"twin"``, ``divergence``, ``chaotic`` and ``hyperchaotic`` are left out.
-    - ``progress``: print points done, rate and ETA to stderr.
-    - ``store``: a directory the finished chunks are streamed to (one netCDF file per
-      chunk, atomically); calling again with the same arguments and ``store`` computes
+    - ``progress``: a ``tqdm.auto`` bar of points done, rate and ETA (compilation
+      excluded): a widget in Jupyter, a line on a terminal, a few lines in a log.
+    - ``store``: where the finished chunks are streamed to. A path ending in ``.zarr``
+      is a Zarr store laid out as the returned Dataset (``xr.open_zarr(store)`` reads it
+      lazily, partial while the sweep runs; needs ``stickslip_jax[zarr]``); any other
+      path a directory of one netCDF file per chunk (atomically). Calling again with
+      the same arguments and ``store`` computes
       only the missing chunks and returns a Dataset identical to an uninterrupted run
       (except ``history``). A store of another configuration is refused with a
       ``StoreError`` naming what differs; a failed write (full disk, read-only
       directory) raises an ``OSError`` and loses nothing already stored. Several
       processes share one store with ``process_index=i, process_count=n``.
+    - ``client``: a ``dask.distributed.Client``; its workers compute the chunks as
+      tasks (one JAX process per worker) and write them into the Zarr ``store`` (which
+      it needs); the result is the local run's, bit for bit, even when a worker dies
+      mid-sweep (its tasks are run again). Needs ``stickslip_jax[distributed]``.
 
     The chunks are shared between all local JAX devices, each running whole on the
     first free one; a point's result does not depend on its chunk, the order or the
@@ -183,6 +192,11 @@ def classify_grid(
         raise ValueError(
             "`process_index`, `process_count` and `wait` split a sweep between "
             "processes through a store; give `store=` as well."
+        )
+    if client is not None and store is None:
+        raise ValueError(
+            "`client` runs the chunks on a Dask cluster whose workers write them into a "
+            "Zarr store: give store='....zarr' as well."
         )
     reserved = [v.name for v in CORE_VARIABLES]
 
@@ -240,6 +254,7 @@ def classify_grid(
                 process_index=exe.process_index,
                 process_count=exe.process_count,
                 wait=exe.wait,
+                client=client,
             )
 
     return build_dataset(

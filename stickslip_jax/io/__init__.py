@@ -1,4 +1,4 @@
-"""Results: the CF-style Dataset layout and the resumable chunk store."""
+"""Results: the CF-style Dataset layout and the resumable stores (netCDF folder, Zarr)."""
 
 from ._dataset import (
     REFERENCE as REFERENCE,
@@ -9,11 +9,10 @@ from ._dataset import (
     parameter_coords as parameter_coords,
     variable_to_json as variable_to_json,
 )
-from ._resume import (
+from ._resume import run_with_store as run_with_store, store_config as store_config
+from ._status import (
     StoreStatus as StoreStatus,
     combine_store as combine_store,
-    run_with_store as run_with_store,
-    store_config as store_config,
     store_status as store_status,
 )
 from ._store import (
@@ -21,3 +20,5 @@ from ._store import (
     StoreError as StoreError,
     StoreIncompleteError as StoreIncompleteError,
 )
+from ._zarr import ZarrStore as ZarrStore, block_shape as block_shape, is_zarr_path as is_zarr_path
+from ._zarr_run import output_shapes as output_shapes, run_with_zarr as run_with_zarr

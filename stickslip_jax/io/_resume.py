@@ -21,14 +21,10 @@ import math
 import os
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
-from pathlib import Path
 
 import jax
 import numpy as np
-import xarray as xr
 
-from ..numerics import STATUS_MEANINGS
 from ..sweep import (
     Grid,
     Outputs,
@@ -40,16 +36,11 @@ from ..sweep import (
     status_counts,
 )
 from . import _files
-from ._dataset import build_dataset, variable_from_json
 from ._store import ChunkStore, StoreError, StoreIncompleteError
+from ._zarr import is_zarr_path
+from ._zarr_run import run_with_zarr
 
-__all__ = [
-    "StoreStatus",
-    "combine_store",
-    "run_with_store",
-    "store_config",
-    "store_status",
-]
+__all__ = ["TEST_SLEEP_ENV", "run_with_store", "store_config"]
 
 logger = logging.getLogger("stickslip_jax")
 
@@ -141,6 +132,7 @@ def run_with_store(
     process_index: int | None = None,
     process_count: int | None = None,
     wait: float | None = None,
+    client=None,
 ) -> dict[str, np.ndarray]:
     """Run ``sweep`` over ``grid`` through the store ``store`` (a directory): chunks
     already stored are read, the others computed in groups and written as each group
@@ -152,11 +144,36 @@ def run_with_store(
     ``jax.process_count()``) and then waits up to ``wait`` seconds (``None``: until they
     are there) for the others' chunks. ``on_chunk(n, total)``: progress, as
     :func:`~stickslip_jax.sweep.run_chunks`.
+
+    A path ending in ``.zarr`` is a Zarr store (:func:`~stickslip_jax.io.run_with_zarr`;
+    ``client``, a ``dask.distributed.Client``, runs its blocks on the cluster).
     """
     points = grid.points
     if wait is not None and not (isinstance(wait, int | float) and wait >= 0):
         raise ValueError(f"`wait` must be a non-negative number of seconds or None, got {wait!r}.")
     index, count = _process_split(process_index, process_count)
+    if is_zarr_path(store):
+        if client is not None and count > 1:
+            raise ValueError(
+                "`client` runs a sweep on a Dask cluster; leave `process_index` and "
+                "`process_count` out (they split a sweep between processes without Dask)."
+            )
+        return run_with_zarr(
+            sweep,
+            grid,
+            config,
+            store,
+            on_chunk=on_chunk,
+            process_index=index,
+            process_count=count,
+            wait=wait,
+            client=client,
+        )
+    if client is not None:
+        raise ValueError(
+            "`client` needs a Zarr store that every worker writes into: give "
+            f"store='....zarr' (got {str(store)!r})."
+        )
     st = ChunkStore(store, config)
     n_points, n_chunks = st.n_points, st.n_chunks
     sleep = float(os.environ.get(TEST_SLEEP_ENV, "0") or 0)
@@ -260,110 +277,3 @@ def run_with_store(
         bar.finish(summary)
     assert outputs.arrays is not None
     return outputs.arrays
-
-
-@dataclass(frozen=True)
-class StoreStatus:
-    """What a store holds.
-
-    - ``path``: the store directory.
-    - ``config``: the configuration of the sweep (from the manifest).
-    - ``n_points``, ``chunk_size``, ``n_chunks``: its layout.
-    - ``done``, ``missing``: chunk indices present / still to compute.
-    - ``points_done``: points in the present chunks.
-    - ``status_counts``: points per status over the present chunks.
-    """
-
-    path: Path
-    config: dict
-    n_points: int
-    chunk_size: int
-    n_chunks: int
-    done: tuple[int, ...]
-    missing: tuple[int, ...]
-    points_done: int
-    status_counts: dict[str, int]
-
-    @property
-    def complete(self) -> bool:
-        return not self.missing
-
-
-def store_status(path: str | os.PathLike) -> StoreStatus:
-    """Inspect the store at ``path`` without computing or changing anything.
-
-    Raises a :class:`StoreError` when it is not a store or a chunk file is damaged.
-    """
-    content = ChunkStore.read_manifest(Path(path))
-    store = ChunkStore(path, content["config"], writable=False)
-    done = sorted(store.present())
-    counts = dict.fromkeys(STATUS_MEANINGS, 0)
-    points_done = 0
-    for i in done:
-        outputs, _ = store.load(i)
-        start, stop = store.bounds(i)
-        points_done += stop - start
-        if "status" in outputs:
-            for code, c in enumerate(np.bincount(outputs["status"], minlength=len(counts))):
-                counts[STATUS_MEANINGS[code]] += int(c)
-    return StoreStatus(
-        path=store.path,
-        config=store.config,
-        n_points=store.n_points,
-        chunk_size=store.chunk_size,
-        n_chunks=store.n_chunks,
-        done=tuple(done),
-        missing=tuple(i for i in range(store.n_chunks) if i not in set(done)),
-        points_done=points_done,
-        status_counts=counts,
-    )
-
-
-def combine_store(path: str | os.PathLike, *, progress: bool = False) -> xr.Dataset:
-    """The Dataset of a complete store, from the store alone (nothing is computed).
-
-    Identical to the Dataset of the sweep that wrote the store (except ``history``).
-    Raises a :class:`StoreIncompleteError` naming the missing chunks when the sweep is
-    not finished (the same ``classify_grid`` call with ``store=path`` computes them),
-    and a :class:`StoreError` when the store was written by another stickslip_jax
-    version.
-    """
-    from .. import __version__
-
-    content = ChunkStore.read_manifest(Path(path))
-    config = content["config"]
-    stored_version = config.get("versions", {}).get("stickslip_jax")
-    if stored_version != __version__:
-        raise StoreError(
-            f"store {str(path)!r} was written by stickslip_jax {stored_version}, this is "
-            f"{__version__}; it cannot be combined by this version."
-        )
-    store = ChunkStore(path, config, writable=False)
-    missing = sorted(set(range(store.n_chunks)) - store.present())
-    if missing:
-        shown = ", ".join(map(str, missing[:20])) + (", ..." if len(missing) > 20 else "")
-        raise StoreIncompleteError(
-            f"store {str(path)!r} is missing {len(missing)} of {store.n_chunks} chunks "
-            f"({shown}). Let the processes that own them finish, or compute them with "
-            "the same classify_grid call and store=path."
-        )
-    bar = Progress(store.n_points, enabled=progress, label="combine_store")
-    outputs = Outputs(store.n_points, StoreError)
-    for i in range(store.n_chunks):
-        start, stop = store.bounds(i)
-        piece, _ = store.load(i)
-        outputs.put(start, piece, f"chunk file {str(store.chunk_path(i))!r}")
-        bar.update(stop - start)
-    bar.finish(f"{store.n_points} points: {format_counts(outputs.counts)}")
-    grid, ds = config["grid"], config["dataset"]
-    axes = {k: np.asarray(grid["axes"][k], np.float64) for k in grid["axis_order"]}
-    return build_dataset(
-        axes,
-        grid["scalars"],
-        {k: tuple(v) for k, v in ds["parameters"].items()},
-        outputs.arrays,
-        [variable_from_json(v) for v in ds["variables"]],
-        ds["attrs"],
-        n=int(config["system"]["n"]),
-        title=ds["title"],
-    )

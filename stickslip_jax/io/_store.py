@@ -46,7 +46,14 @@ import xarray as xr
 
 from . import _files
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "ChunkStore", "StoreError", "StoreIncompleteError"]
+__all__ = [
+    "FORMAT",
+    "FORMAT_VERSION",
+    "ChunkStore",
+    "StoreError",
+    "StoreIncompleteError",
+    "config_refusal",
+]
 
 #: Name and version of the store layout (part of the configuration).
 FORMAT: str = "stickslip_jax chunk store"
@@ -62,6 +69,25 @@ class StoreError(ValueError):
 
 class StoreIncompleteError(RuntimeError):
     """Chunks of a multi-process sweep are still missing from the store."""
+
+
+def config_refusal(path, stored: Mapping, config: Mapping) -> StoreError:
+    """The :class:`StoreError` refusing store ``path`` of configuration ``stored`` for a
+    call of configuration ``config``: what differs (stored -> this call)."""
+    diffs = _files.config_differences(stored, config)
+    # What the Dataset is built from follows from the rest: list it last.
+    diffs.sort(key=lambda d: d.startswith("dataset."))
+    hint = ""
+    if any(d.startswith("layout.chunk_size") for d in diffs):
+        hint = (
+            f" To resume this store pass chunk_size={stored.get('layout', {}).get('chunk_size')}."
+        )
+    shown = "; ".join(diffs[:8]) + ("; ..." if len(diffs) > 8 else "")
+    return StoreError(
+        f"store {str(path)!r} was written by a different configuration "
+        f"(stored -> this call: {shown}). Refusing to mix or overwrite it; use "
+        f"another `store` path, or delete this one to start over.{hint}"
+    )
 
 
 class ChunkStore:
@@ -171,21 +197,7 @@ class ChunkStore:
         content = self.read_manifest(self.path)
         stored = content["config"]
         if stored != self.config:
-            diffs = _files.config_differences(stored, self.config)
-            # What the Dataset is built from follows from the rest: list it last.
-            diffs.sort(key=lambda d: d.startswith("dataset."))
-            hint = ""
-            if any(d.startswith("layout.chunk_size") for d in diffs):
-                hint = (
-                    f" To resume this store pass chunk_size="
-                    f"{stored.get('layout', {}).get('chunk_size')}."
-                )
-            shown = "; ".join(diffs[:8]) + ("; ..." if len(diffs) > 8 else "")
-            raise StoreError(
-                f"store {str(self.path)!r} was written by a different configuration "
-                f"(stored -> this call: {shown}). Refusing to mix or overwrite it; use "
-                f"another `store` path, or delete this one to start over.{hint}"
-            )
+            raise config_refusal(self.path, stored, self.config)
         if content.get("fingerprint") != self.fingerprint:
             raise StoreError(
                 f"the manifest of store {str(self.path)!r} has a wrong fingerprint "

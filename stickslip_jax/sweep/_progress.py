@@ -1,41 +1,86 @@
-"""Progress reporting for long sweeps: points done, rate, ETA and a status summary."""
+"""Progress reporting for long sweeps: a ``tqdm.auto`` bar of points, rate and ETA.
+
+``tqdm.auto`` shows a widget in Jupyter and a bar on a terminal; in a log (a file, a
+batch job's stderr) each report is one plain line, at most one every ``log_interval``
+seconds. The rate and ETA exclude JAX's compilation: the time spent tracing, lowering
+and compiling (JAX's ``/jax/core/compile/*`` duration events) since the bar started is
+taken out of its elapsed time, so the first report of a run gives the speed of the
+computation, not of the compiler.
+"""
 
 from __future__ import annotations
 
 import sys
-import time
+import threading
 from collections.abc import Mapping
 from typing import TextIO
 
-__all__ = ["Progress", "format_counts"]
+__all__ = ["Progress", "compile_seconds", "format_counts"]
 
 
 def format_counts(counts: Mapping[str, int]) -> str:
-    """``"ok 98, max_steps_reached 2"``: the non-zero counts (``"ok 0"`` when empty)."""
+    """``"ok 98, max_steps_reached 2"``: the non-zero counts (``"no points"`` when none)."""
     items = [f"{k} {v}" for k, v in counts.items() if v]
     return ", ".join(items) if items else "no points"
 
 
-def _duration(seconds: float) -> str:
-    seconds = max(0.0, float(seconds))
-    if seconds < 100:
-        return f"{seconds:.0f} s"
-    minutes, s = divmod(round(seconds), 60)
-    hours, m = divmod(minutes, 60)
-    return f"{hours}h{m:02d}m" if hours else f"{m}m{s:02d}s"
+_COMPILE_EVENTS = (
+    "/jax/core/compile/jaxpr_trace_duration",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration",
+    "/jax/core/compile/backend_compile_duration",
+)
+_compile_total = [0.0]
+_listening = [False]
+_lock = threading.Lock()
+
+
+def _on_duration(event: str, duration: float, **_) -> None:
+    if event in _COMPILE_EVENTS:
+        with _lock:
+            _compile_total[0] += float(duration)
+
+
+def compile_seconds() -> float:
+    """Seconds JAX has spent tracing, lowering and compiling in this process since the
+    first call of this function (a listener on JAX's monitoring events)."""
+    with _lock:
+        if not _listening[0]:
+            import jax.monitoring
+
+            jax.monitoring.register_event_duration_secs_listener(_on_duration)
+            _listening[0] = True
+        return _compile_total[0]
+
+
+class _LogLines:
+    """A file for tqdm that turns each redraw (``"\\r" + line``) into one plain line."""
+
+    def __init__(self, stream: TextIO):
+        self.stream = stream
+
+    def write(self, text: str) -> None:
+        line = text.replace("\r", "").rstrip()
+        if line:
+            print(line, file=self.stream, flush=True)
+
+    def flush(self) -> None:
+        self.stream.flush()
 
 
 class Progress:
-    """Counts finished points and prints ``done/total, rate, ETA`` to ``stream``.
+    """Counts finished points on a ``tqdm.auto`` bar: done/total, points/s and ETA.
 
-    On a terminal one line (with a bar) is rewritten in place, at most every
-    ``refresh`` seconds. In a non-interactive log (a file, a batch job's stderr) a line
-    is printed after the first chunk (compilation done, first rate), then at most every
-    ``log_interval`` seconds, and once at the end, so logs stay short. ``enabled=False``
-    prints nothing.
+    On a terminal the bar is redrawn at most every ``refresh`` seconds, in Jupyter it is
+    a widget. In a non-interactive ``stream`` (a file, a batch job's stderr) a line is
+    printed when the bar starts, after the first chunk (compilation done, first rate),
+    then at most every ``log_interval`` seconds and once at the end, so logs stay short.
+    ``enabled=False`` prints nothing (and still counts).
 
-    The rate and ETA count only points computed since :meth:`start` (points already in a
-    store when a sweep is resumed are counted as done, not as speed).
+    The rate and ETA count only points computed after the first report since
+    :meth:`start` (points already in a store when a sweep is resumed, and the first
+    chunk, whose time is mostly compilation, count as done, not as speed) and leave out
+    the time JAX spends compiling later (:func:`compile_seconds`; e.g. the second pass
+    of a two-pass sweep).
 
     Used as the ``on_chunk(n, total)`` callback of the chunk loop, which also calls
     :meth:`start` (points to do, points already done) and :meth:`finish` (a summary
@@ -59,71 +104,95 @@ class Progress:
         self.log_interval = float(log_interval)
         self.refresh = float(refresh)
         self.interactive = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._bar = None
         self.start(total, initial=initial, announce=False)
 
     def start(self, total: int, *, initial: int = 0, announce: bool = True) -> None:
         """Reset: ``total`` points, ``initial`` of them already done (not timed)."""
+        self.close()
         self.total = int(total)
         self.done = int(initial)
         self._initial = self.done
-        self._t0 = time.perf_counter()
-        self._last_print = -float("inf")
+        self._updates = 0
         if announce and self.enabled and self._initial:
-            self._emit(
-                f"[{self.label}] resuming: {self._initial}/{self.total} points already done",
-                final=True,
+            self._print(
+                f"[{self.label}] resuming: {self._initial}/{self.total} points already done"
             )
 
-    @property
-    def rate(self) -> float:
-        """Points per second since :meth:`start`."""
-        elapsed = time.perf_counter() - self._t0
-        new = self.done - self._initial
-        return new / elapsed if elapsed > 0 and new > 0 else 0.0
-
-    def line(self) -> str:
-        elapsed = time.perf_counter() - self._t0
-        rate = self.rate
-        left = self.total - self.done
-        eta = _duration(left / rate) if rate > 0 else "?"
-        frac = self.done / self.total if self.total else 1.0
-        bar = ""
-        if self.interactive:
-            width = 20
-            filled = min(width, int(frac * width))
-            bar = "|" + "#" * filled + " " * (width - filled) + "| "
-        return (
-            f"[{self.label}] {bar}{self.done}/{self.total} points ({100 * frac:.0f}%), "
-            f"{rate:.3g} points/s, elapsed {_duration(elapsed)}, ETA {eta}"
-        )
-
-    def _emit(self, text: str, *, final: bool) -> None:
-        if self.interactive:
-            print("\r" + text + "\x1b[K", end="\n" if final else "", file=self.stream, flush=True)
+    def _print(self, text: str) -> None:
+        if self._bar is not None:
+            self._bar.write(text, file=self.stream)
         else:
             print(text, file=self.stream, flush=True)
 
+    def _open(self):
+        if self._bar is None and self.enabled:
+            from tqdm.auto import tqdm
+
+            self._bar = tqdm(
+                total=self.total,
+                initial=self.done,
+                desc=self.label,
+                unit="points",
+                smoothing=0,  # rate = points since the start / elapsed time
+                mininterval=self.refresh if self.interactive else self.log_interval,
+                maxinterval=self.refresh if self.interactive else self.log_interval,
+                file=self.stream if self.interactive else _LogLines(self.stream),
+                dynamic_ncols=self.interactive,
+                ascii=None if self.interactive else True,
+                leave=True,
+            )
+            self._compiled = compile_seconds()
+        return self._bar
+
+    def _exclude_compilation(self) -> None:
+        seconds = compile_seconds()
+        bar = self._bar
+        bar.start_t = min(bar.start_t + seconds - self._compiled, bar._time())
+        self._compiled = seconds
+
+    @property
+    def rate(self) -> float:
+        """Points per second since :meth:`start`, compilation excluded."""
+        bar = self._bar
+        if bar is None:
+            return 0.0
+        self._exclude_compilation()
+        elapsed = bar._time() - bar.start_t
+        new = self.done - self._initial
+        return new / elapsed if elapsed > 0 and new > 0 else 0.0
+
     def update(self, n: int) -> None:
         """``n`` more points done."""
+        bar = self._open()
         self.done += int(n)
-        if not self.enabled:
+        if bar is None:
             return
-        now = time.perf_counter()
-        finished = self.done >= self.total
-        interval = self.refresh if self.interactive else self.log_interval
-        # The first update always prints (``_last_print`` starts at -inf).
-        if finished or now - self._last_print >= interval:
-            self._emit(self.line(), final=finished)
-            self._last_print = now
+        self._exclude_compilation()
+        bar.update(int(n))
+        self._updates += 1
+        if self._updates == 1:
+            # The first chunk's time is mostly compilation: time from its end on.
+            bar.initial = bar.n
+            self._initial = self.done
+            bar.start_t = bar.last_print_t = bar._time()
+            bar.refresh()
 
     def finish(self, summary: str = "") -> None:
-        """Print the closing line (``summary``, e.g. counts per status)."""
+        """Close the bar and print ``summary`` (e.g. counts per status)."""
         if not self.enabled:
             return
-        if self.done < self.total:  # ended early (e.g. waiting for other processes)
-            self._emit(self.line(), final=True)
+        if self.done < self.total or self._bar is not None:
+            self._open()
+            self.close()
         if summary:
-            self._emit(f"[{self.label}] {summary}", final=True)
+            print(f"[{self.label}] {summary}", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._exclude_compilation()
+            self._bar.close()
+            self._bar = None
 
     def __call__(self, n: int, total: int | None = None) -> None:
         self.update(n)

@@ -1,0 +1,320 @@
+"""Zarr stores: a sweep laid out as its final Dataset, written block by block.
+
+A store whose path ends in ``.zarr`` is one Zarr (format 2) group::
+
+    PATH/                     the Dataset: the grid's coordinates, the CF attributes,
+                              every variable at its full shape (written first, as a
+                              template, with no data: unwritten points read as the
+                              fill value, NaN for floats and 0 for integers)
+    PATH/stickslip_jax/       the store's bookkeeping: ``done`` (1 per finished point,
+                              same dims as the grid) and the configuration (JSON) with
+                              its fingerprint, in the group's attributes
+
+**Blocks.** The grid is cut into rectangular blocks of at most ``chunk_size`` points
+(whole along the last axes, :func:`block_shape`), the Zarr chunks of every variable
+are these blocks (the trailing dimensions, such as ``oscillator``, whole), and a block
+is the sweep's unit of work: so no two writers ever share a Zarr chunk. A finished
+block is written into its region (``to_zarr(region=...)``), then marked in ``done``;
+a resumed run computes the blocks with a point not done.
+
+**Atomicity.** Zarr writes every chunk through a temporary file and a rename; the
+template is built in a temporary directory renamed into place. A kill at any moment
+loses at most the blocks in flight (``done`` is written after the data).
+
+``xr.open_zarr(PATH)`` gives the result lazily, partial while a sweep runs (``done``:
+``xr.open_zarr(PATH, group="stickslip_jax")``), identical to the in-memory Dataset once
+it is complete (except ``history``).
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import math
+import os
+import secrets
+import shutil
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from . import _files
+from ._dataset import build_dataset, variable_from_json
+from ._store import StoreError, config_refusal
+
+__all__ = ["GROUP", "ZARR_FORMAT", "ZarrStore", "block_shape", "is_zarr_path", "require_zarr"]
+
+#: Name of the Zarr store layout (part of the configuration).
+ZARR_FORMAT: str = "stickslip_jax zarr store"
+ZARR_FORMAT_VERSION: int = 1
+#: The group holding ``done`` and the configuration.
+GROUP: str = "stickslip_jax"
+
+
+def is_zarr_path(store) -> bool:
+    """Whether ``store`` names a Zarr store (a path ending in ``.zarr``)."""
+    return isinstance(store, str | os.PathLike) and os.fspath(store).rstrip("/").endswith(".zarr")
+
+
+def require_zarr():
+    """The ``zarr`` module, or an ImportError naming the extra to install."""
+    try:
+        import zarr
+    except ImportError as e:
+        raise ImportError(
+            "a Zarr store (store='....zarr') needs the zarr package: "
+            "pip install 'stickslip_jax[zarr]' (or give a path without .zarr for the "
+            "netCDF-folder store)."
+        ) from e
+    return zarr
+
+
+def block_shape(shape: Sequence[int], chunk_size: int) -> tuple[int, ...]:
+    """The block of at most ``chunk_size`` points: whole along the last axes, as many
+    of them as fit, then as much of the next one as fits."""
+    left, block = max(1, int(chunk_size)), []
+    for n in reversed(shape):
+        b = max(1, min(int(n), left))
+        block.append(b)
+        left = max(1, left // b)
+    return tuple(reversed(block))
+
+
+class ZarrStore:
+    """A Zarr store bound to one sweep configuration (``config`` of
+    :func:`~stickslip_jax.io.store_config`; its ``dataset`` entry gives the layout).
+
+    ``outputs``: ``name -> (trailing shape, dtype)`` of the sweep's outputs, needed only
+    to create the store (the template); ``writable=False`` opens an existing store.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        config: Mapping,
+        *,
+        outputs: Mapping[str, tuple[tuple[int, ...], np.dtype]] | None = None,
+        writable: bool = True,
+    ):
+        self.zarr = require_zarr()
+        self.path = Path(path)
+        grid = config["grid"]
+        self.dims = tuple(grid["axis_order"])
+        self.axes = {k: np.asarray(grid["axes"][k], np.float64) for k in self.dims}
+        self.shape = tuple(len(a) for a in self.axes.values())
+        layout = dict(config["layout"])
+        self.block = block_shape(self.shape, layout["chunk_size"])
+        self.counts = tuple(math.ceil(n / b) for n, b in zip(self.shape, self.block, strict=True))
+        self.n_points = int(layout["n_points"])
+        self.n_chunks = math.prod(self.counts)
+        layout.update(block=list(self.block), n_chunks=self.n_chunks)
+        self.config = _files.json_normal(
+            {
+                **config,
+                "format": ZARR_FORMAT,
+                "format_version": ZARR_FORMAT_VERSION,
+                "layout": layout,
+            }
+        )
+        self.fingerprint = _files.fingerprint(self.config)
+        self._open(outputs, writable)
+
+    # -- opening ----------------------------------------------------------------------
+
+    def _open(self, outputs, writable: bool) -> None:
+        path = self.path
+        if path.exists() and not path.is_dir():
+            raise StoreError(f"store path {str(path)!r} exists and is not a directory.")
+        if not path.exists():
+            if not writable or outputs is None:
+                raise StoreError(f"no store at {str(path)!r}.")
+            self._create(outputs)
+        stored = self.read_config(path)
+        if stored != self.config:
+            raise config_refusal(path, stored, self.config)
+        group = self._group("r+" if writable else "r")
+        if group.attrs.get("fingerprint") != self.fingerprint:
+            raise StoreError(
+                f"the configuration of store {str(path)!r} has a wrong fingerprint "
+                "(edited or damaged); refusing to use it."
+            )
+        self.done_array = group["done"]
+
+    def _group(self, mode: str):
+        return self.zarr.open_group(
+            self.path / GROUP, mode=mode, zarr_format=2, use_consolidated=False
+        )
+
+    @staticmethod
+    def read_config(path: str | os.PathLike) -> dict:
+        """The configuration stored in the Zarr store ``path`` (a StoreError if none)."""
+        zarr = require_zarr()
+        path = Path(path)
+        if not (path / GROUP).is_dir():
+            what = "is not a stickslip_jax Zarr store (no stickslip_jax group)"
+            if path.is_dir() and not any(path.iterdir()):
+                what = "is an empty directory, not a stickslip_jax Zarr store"
+            raise StoreError(f"{str(path)!r} {what}; refusing to write into it.")
+        try:
+            group = zarr.open_group(path / GROUP, mode="r", zarr_format=2, use_consolidated=False)
+            config = json.loads(group.attrs["config_json"])
+        except Exception as e:  # zarr raises many kinds
+            raise StoreError(
+                f"the configuration of Zarr store {str(path)!r} is unreadable ({e}); it "
+                "was damaged outside stickslip_jax. Nothing was changed."
+            ) from e
+        if not (isinstance(config, dict) and config.get("format") == ZARR_FORMAT):
+            raise StoreError(f"{str(path)!r} is not a stickslip_jax Zarr store.")
+        return config
+
+    def dataset(self, outputs: Mapping[str, np.ndarray], index: int | None = None) -> xr.Dataset:
+        """The Dataset of block ``index`` (all points when ``None``) from its flat
+        outputs, laid out as the final Dataset."""
+        ds = self.config["dataset"]
+        axes = self.axes
+        if index is not None:
+            axes = {k: a[s] for (k, a), s in zip(axes.items(), self.slices(index), strict=True)}
+        return build_dataset(
+            axes,
+            self.config["grid"]["scalars"],
+            {k: tuple(v) for k, v in ds["parameters"].items()},
+            outputs,
+            [variable_from_json(v) for v in ds["variables"]],
+            ds["attrs"],
+            n=int(self.config["system"]["n"]),
+            title=ds["title"],
+        )
+
+    def _create(self, outputs) -> None:
+        """Write the template in a temporary directory, then rename it into place."""
+        zarr = self.zarr
+        parent = self.path.parent
+        tmp = parent / f".{self.path.name}~{_files.host()}~{os.getpid()}~{secrets.token_hex(4)}"
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            empty = {
+                name: np.broadcast_to(np.zeros((), dtype), (self.n_points, *trailing))
+                for name, (trailing, dtype) in outputs.items()
+            }
+            template = self.dataset(empty).chunk(dict(zip(self.dims, self.block, strict=True)))
+            template.to_zarr(tmp, mode="w-", compute=False, zarr_format=2, consolidated=True)
+            group = zarr.open_group(tmp / GROUP, mode="w-", zarr_format=2)
+            done = group.create_array(
+                "done", shape=self.shape, chunks=self.block or None, dtype="u1", fill_value=0
+            )
+            done.attrs.update(
+                _ARRAY_DIMENSIONS=list(self.dims),
+                long_name="point finished and stored",
+                units="1",
+                flag_values=[0, 1],
+                flag_meanings="missing done",
+            )
+            group.attrs.update(
+                format=ZARR_FORMAT,
+                fingerprint=self.fingerprint,
+                config_json=json.dumps(self.config, sort_keys=True),
+            )
+            zarr.consolidate_metadata(tmp, zarr_format=2)
+        except OSError as e:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise self.write_failure("the template", e) from e
+        try:
+            os.rename(tmp, self.path)
+        except OSError:  # another process created it first: use theirs
+            shutil.rmtree(tmp, ignore_errors=True)
+            if not self.path.is_dir():
+                raise
+
+    def prepare_writes(self) -> None:
+        """Before computing: check that the store is writable (fail before any work)."""
+        try:
+            os.unlink(_files.create_tmp(self.path / GROUP, "probe"))
+        except OSError as e:
+            raise self.write_failure("to the store", e) from e
+
+    def write_failure(self, what: str, e: BaseException) -> OSError:
+        code = e.errno if isinstance(e, OSError) and e.errno else errno.EIO
+        where = self.path if self.path.is_dir() else self.path.parent
+        try:
+            free = shutil.disk_usage(where).free
+        except OSError:
+            free = None
+        if code == errno.ENOSPC:
+            advice = "free some disk space"
+        elif code in (errno.EACCES, errno.EPERM, errno.EROFS):
+            advice = "make the store writable (or copy it somewhere writable)"
+        else:
+            advice = "fix the cause"
+        try:
+            n_safe = len(self.present())
+        except Exception:
+            n_safe = 0
+        space = f" ({free} bytes free there)" if free is not None else ""
+        return OSError(
+            code,
+            f"cannot write {what} in store {str(self.path)!r}: {e}{space}. The {n_safe} "
+            f"block(s) already in the store are intact; {advice}, then call again with "
+            "the same arguments to resume.",
+        )
+
+    # -- blocks -----------------------------------------------------------------------
+
+    def slices(self, index: int) -> tuple[slice, ...]:
+        """The region of block ``index`` (blocks in C order over the block grid)."""
+        at = np.unravel_index(index, self.counts) if self.counts else ()
+        return tuple(
+            slice(int(j) * b, min((int(j) + 1) * b, n))
+            for j, b, n in zip(at, self.block, self.shape, strict=True)
+        )
+
+    def points(self, index: int) -> np.ndarray:
+        """Flat (C-order) indices of block ``index``'s points, in C order in the block."""
+        ranges = [np.arange(s.start, s.stop) for s in self.slices(index)]
+        if not ranges:
+            return np.zeros(1, np.int64)
+        mesh = np.meshgrid(*ranges, indexing="ij")
+        return np.ravel_multi_index(mesh, self.shape).ravel().astype(np.int64)
+
+    def done_mask(self) -> np.ndarray:
+        """``done`` over the grid (bool)."""
+        return np.asarray(self.done_array[...], bool).reshape(self.shape)
+
+    def present(self) -> set[int]:
+        """Indices of the blocks whose points are all done."""
+        m = self.done_mask().astype(np.uint8)
+        for ax, b in enumerate(self.block):
+            m = np.minimum.reduceat(m, np.arange(0, self.shape[ax], b), axis=ax)
+        return {int(i) for i in np.flatnonzero(m.ravel())}
+
+    def has(self, index: int) -> bool:
+        return bool(np.all(self.done_array[self.slices(index)]))
+
+    def write(self, index: int, outputs: Mapping[str, np.ndarray]) -> None:
+        """Store block ``index`` (``outputs``: flat, in the order of :meth:`points`)."""
+        ds = self.dataset(outputs, index)
+        ds = ds.drop_vars(list(ds.coords))
+        region = dict(zip(self.dims, self.slices(index), strict=True))
+        try:
+            write_region(ds, self.path, region)
+            self.done_array[self.slices(index)] = 1
+        except (OSError, PermissionError) as e:
+            raise self.write_failure(f"block {index}", e) from e
+
+    def load(self) -> dict[str, np.ndarray]:
+        """The stored outputs as flat ``(N, ...)`` arrays (raw values, as computed)."""
+        with xr.open_zarr(
+            self.path, mask_and_scale=False, decode_times=False, chunks=None, consolidated=True
+        ) as ds:
+            names = [v["name"] for v in self.config["dataset"]["variables"]]
+            return {
+                n: np.asarray(ds[n].values).reshape(self.n_points, *ds[n].shape[len(self.dims) :])
+                for n in names
+                if n in ds.data_vars
+            }
+
+
+def write_region(ds: xr.Dataset, path: Path, region: dict) -> None:
+    """The one place block data reach the disk (tests patch it to simulate a full disk)."""
+    ds.to_zarr(path, region=region, mode="r+", zarr_format=2, consolidated=False)

@@ -1,0 +1,232 @@
+"""Running a sweep through a Zarr store, locally or as tasks on a Dask cluster.
+
+:func:`run_with_zarr` computes the blocks of a :class:`~stickslip_jax.io.ZarrStore`
+that are not done, in groups (as :func:`~stickslip_jax.io.run_with_store` does), and
+returns the flat outputs read back from the store. With ``client`` (a
+``dask.distributed.Client``) the blocks are tasks on the cluster's workers: each task
+opens the store, computes its blocks that are still missing and writes them into their
+regions; a task lost with its worker is run again by the scheduler, and a block a lost
+task had already stored is not computed again. With ``process_count > 1`` (no Dask;
+e.g. a SLURM job array) process ``i`` computes the blocks ``b`` with
+``b % process_count == i`` and waits for the others.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import math
+import os
+import time
+from collections.abc import Mapping
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from ..sweep import (
+    Grid,
+    Progress,
+    Sweep,
+    TwoPassBatch,
+    compute_group,
+    format_counts,
+    groups,
+    status_counts as _status_counts,
+)
+from ._store import StoreIncompleteError
+from ._zarr import ZarrStore
+
+__all__ = ["output_shapes", "run_with_zarr"]
+
+logger = logging.getLogger("stickslip_jax")
+
+
+def output_shapes(sweep: Sweep, names) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """``name -> (trailing shape, dtype)`` of the sweep's outputs per point, from the
+    shapes of its batch functions (``eqx.filter_eval_shape``: nothing is computed)."""
+    values = {k: jax.ShapeDtypeStruct((sweep.chunk_size,), sweep.dtype) for k in names}
+    fn = sweep.fn
+    if isinstance(fn, TwoPassBatch):
+        first = eqx.filter_eval_shape(fn.first, values, *sweep.context)
+        out = eqx.filter_eval_shape(fn.second, (values, first), *sweep.context)
+    else:
+        out = eqx.filter_eval_shape(fn, values, *sweep.context)
+    return {k: (tuple(v.shape[1:]), np.dtype(v.dtype)) for k, v in out.items()}
+
+
+def _compute_blocks(store: ZarrStore, sweep: Sweep, points, blocks, report=None, sleep=0.0):
+    """Compute ``blocks`` of ``store`` (``points``: the blocks' points, concatenated in
+    block order) and write each into its region; the status counts."""
+    sizes = [len(store.points(i)) for i in blocks]
+    ends = np.cumsum(sizes)
+    bounds = [(int(e - s), int(e)) for s, e in zip(sizes, ends, strict=True)]
+    pieces = compute_group(sweep, points, bounds, report)
+    counts: dict[str, int] = {}
+    for i, piece in zip(blocks, pieces, strict=True):
+        store.write(i, piece)
+        for k, v in (_status_counts(piece["status"]) if "status" in piece else {}).items():
+            counts[k] = counts.get(k, 0) + v
+        if sleep > 0:
+            time.sleep(sleep)
+    return counts
+
+
+def _sub_points(store: ZarrStore, points: Mapping[str, np.ndarray], blocks) -> dict:
+    index = np.concatenate([store.points(i) for i in blocks])
+    return {k: np.asarray(v)[index] for k, v in points.items()}
+
+
+#: The sweeps unpickled in this (worker) process, by the SHA-256 of their pickle: the
+#: tasks of one sweep share one Sweep, so its functions are compiled once per worker.
+_SWEEPS: dict[str, Sweep] = {}
+
+
+def _task(path: str, config: dict, blob: bytes, x64: bool, blocks, points, sleep: float):
+    """One Dask task: the blocks of ``blocks`` not yet done, computed and stored
+    (``points``: one dict of parameter values per block)."""
+    import cloudpickle
+
+    with jax.enable_x64(x64):
+        key = hashlib.sha256(blob).hexdigest()
+        if key not in _SWEEPS:
+            _SWEEPS.clear()
+            _SWEEPS[key] = cloudpickle.loads(blob)
+        sweep = _SWEEPS[key]
+        store = ZarrStore(path, config, writable=True)
+        todo = [k for k, i in enumerate(blocks) if not store.has(i)]
+        if not todo:
+            return 0
+        sub = {n: np.concatenate([points[k][n] for k in todo]) for n in points[0]}
+        _compute_blocks(store, sweep, sub, [blocks[k] for k in todo], sleep=sleep)
+        return len(todo)
+
+
+def _run_on_cluster(client, store: ZarrStore, sweep: Sweep, points, todo, bar, sleep) -> int:
+    """Submit ``todo`` as tasks to ``client``; the number of blocks computed."""
+    import cloudpickle
+    from distributed import as_completed
+
+    n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+    per_task = max(1, min(sweep.group_chunks, math.ceil(len(todo) / (2 * n_workers))))
+    blob = cloudpickle.dumps(sweep)
+    x64 = np.dtype(sweep.dtype) == np.float64
+    tasks = list(groups(todo, per_task))
+    futures = {
+        client.submit(
+            _task,
+            os.fspath(store.path),
+            store.config,
+            blob,
+            x64,
+            blocks,
+            [_sub_points(store, points, [i]) for i in blocks],
+            sleep,
+            key=f"stickslip_jax-block-{store.fingerprint[:12]}-{blocks[0]}",
+            pure=False,
+        ): blocks
+        for blocks in tasks
+    }
+    computed = 0
+    for future in as_completed(futures):
+        computed += future.result()
+        if bar is not None:
+            bar(sum(len(store.points(i)) for i in futures[future]))
+    return computed
+
+
+def run_with_zarr(
+    sweep: Sweep,
+    grid: Grid,
+    config: Mapping,
+    store,
+    *,
+    on_chunk=None,
+    process_index: int = 0,
+    process_count: int = 1,
+    wait: float | None = None,
+    client=None,
+) -> dict[str, np.ndarray]:
+    """Run ``sweep`` over ``grid`` through the Zarr store ``store``; the flat outputs.
+
+    As :func:`~stickslip_jax.io.run_with_store` (``config``, ``on_chunk``, the process
+    split, ``wait``); ``client``: a ``dask.distributed.Client`` whose workers compute
+    the blocks (then the process split must be left at its default).
+    """
+    from ._resume import TEST_SLEEP_ENV
+
+    names = list(grid.points)
+    outputs = None
+    if not os.path.exists(store):
+        outputs = output_shapes(sweep, names)
+    st = ZarrStore(store, config, outputs=outputs)
+    sleep = float(os.environ.get(TEST_SLEEP_ENV, "0") or 0)
+    present = st.present()
+    mine = [i for i in range(st.n_chunks) if i % process_count == process_index]
+    todo = [i for i in mine if i not in present]
+    count = process_count
+    where = f"store {str(st.path)!r}" + (
+        f", process {process_index} of {count}" if count > 1 else ""
+    )
+    logger.info(
+        "%s: %d of %d blocks already stored, %d to compute%s",
+        where,
+        len(present),
+        st.n_chunks,
+        len(todo),
+        " on the cluster" if client is not None else " here",
+    )
+    bar = on_chunk if isinstance(on_chunk, Progress) else None
+    if bar is not None:
+        mine_points = sum(len(st.points(i)) for i in mine)
+        left = sum(len(st.points(i)) for i in todo)
+        if count > 1:
+            bar.label = f"{bar.label} process {process_index}/{count}"
+        bar.start(mine_points, initial=mine_points - left)
+    computed = 0
+    if todo:
+        st.prepare_writes()
+    if client is not None and todo:
+        computed = _run_on_cluster(client, st, sweep, grid.points, todo, bar, sleep)
+    else:
+
+        def report(m):
+            if on_chunk is not None:
+                on_chunk(m, st.n_points)
+
+        for group in groups(todo, sweep.group_chunks):
+            fresh = [i for i in group if count == 1 or not st.has(i)]
+            for i in set(group) - set(fresh):
+                report(len(st.points(i)))
+            if fresh:
+                sub = _sub_points(st, grid.points, fresh)
+                _compute_blocks(st, sweep, sub, fresh, report, sleep)
+                computed += len(fresh)
+
+    deadline = None if wait is None else time.monotonic() + float(wait)
+    while True:
+        missing = sorted(set(range(st.n_chunks)) - st.present())
+        if not missing:
+            break
+        if count == 1:
+            raise StoreIncompleteError(f"{where}: blocks {missing[:20]} are still missing.")
+        if deadline is not None and time.monotonic() >= deadline:
+            shown = ", ".join(map(str, missing[:20])) + (", ..." if len(missing) > 20 else "")
+            raise StoreIncompleteError(
+                f"{where}: this process's {len(mine)} blocks are stored ({computed} computed "
+                f"in this call), but {len(missing)} block(s) of other processes are still "
+                f"missing after waiting {wait} s ({shown}). Call again later, or call "
+                "classify_grid with process_count=1 once they are done; process_count=1 "
+                "also computes blocks whose owners died."
+            )
+        time.sleep(1.0)
+    result = st.load()
+    counts = _status_counts(result["status"]) if "status" in result else {}
+    summary = (
+        f"{st.n_points} points: {format_counts(counts)}; {computed} chunk(s) computed "
+        f"in this call, {st.n_chunks - computed} read from the store"
+    )
+    logger.info("%s: %s", where, summary)
+    if bar is not None:
+        bar.finish(summary)
+    return result
