@@ -1,0 +1,95 @@
+"""The Dask engine on a two-worker ``LocalCluster`` (two JAX processes): the same
+Dataset as the local run, bit for bit, also when a worker is killed (SIGKILL) in the
+middle of the sweep. Slow (each worker compiles the sweep: about a minute on 2 cores)."""
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import stickslip_jax as ss
+
+distributed = pytest.importorskip("distributed")
+pytest.importorskip("zarr")
+
+pytestmark = pytest.mark.slow
+
+KW = {
+    "v0": [1.0, 2.5, 3.0, 3.5],
+    "T01": [10.0, 30.0],
+    "T02": 19.62,
+    "t_end": 20.0,
+    "t_transient": 10.0,
+    "chunk_size": 2,
+}
+
+
+def same(a: xr.Dataset, b: xr.Dataset) -> None:
+    a, b = a.copy(), b.copy()
+    a.attrs.pop("history")
+    b.attrs.pop("history")
+    xr.testing.assert_identical(a, b)
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return ss.classify_grid(**KW)
+
+
+@pytest.fixture
+def cluster(tmp_path, monkeypatch):
+    """Two worker processes, one thread each; every task sleeps 3 s after each stored
+    block (the test hook) so that a worker can be killed in the middle."""
+    monkeypatch.setenv("STICKSLIP_JAX_TEST_CHUNK_SLEEP", "3")
+    monkeypatch.setenv("JAX_PLATFORMS", "cpu")
+    with (
+        distributed.LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            local_directory=str(tmp_path / "dask"),
+        ) as lc,
+        distributed.Client(lc) as client,
+    ):
+        yield client
+
+
+def test_cluster_same_as_local_and_survives_a_killed_worker(tmp_path, reference, cluster):
+    client = cluster
+    path = tmp_path / "sweep.zarr"
+    pids = client.run(os.getpid)  # worker address -> pid
+    assert len(pids) == 2
+    future = client.submit(lambda: None)  # warm the scheduler
+    future.result()
+
+    import threading
+
+    result = {}
+
+    def sweep():
+        result["ds"] = ss.classify_grid(**KW, store=path, client=client)
+
+    thread = threading.Thread(target=sweep)
+    thread.start()
+    # Kill a worker once the first block is stored (its task sleeps after it).
+    deadline = time.monotonic() + 300
+    killed = None
+    while thread.is_alive() and killed is None:
+        assert time.monotonic() < deadline, "no block stored in time"
+        if path.exists() and ss.store_status(path).done:
+            done = ss.store_status(path).done
+            killed = next(iter(pids.values()))
+            os.kill(killed, signal.SIGKILL)
+        time.sleep(0.2)
+    thread.join(timeout=600)
+    assert killed is not None and len(done) < 4
+    same(result["ds"], reference)
+    status = ss.store_status(path)
+    assert status.complete and status.points_done == 8
+    # Blocks stored before the kill were not rewritten by the retried tasks: their
+    # values are still the reference's (the whole result is, bit for bit).
+    np.testing.assert_array_equal(result["ds"].n_steps.values, reference.n_steps.values)
