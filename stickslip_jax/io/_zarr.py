@@ -198,8 +198,22 @@ class ZarrStore:
                 name: np.broadcast_to(np.zeros((), dtype), (self.n_points, *trailing))
                 for name, (trailing, dtype) in outputs.items()
             }
-            template = self.dataset(empty).chunk(dict(zip(self.dims, self.block, strict=True)))
-            template.to_zarr(tmp, mode="w-", compute=False, zarr_format=2, consolidated=True)
+            # One lazy dask chunk per variable (nothing is computed or written: the
+            # graph stays small for any size); the Zarr chunks are the blocks.
+            template = self.dataset(empty)
+            template = template.chunk(dict.fromkeys(template.dims, -1))
+            encoding = {
+                name: {"chunks": (*self.block, *var.shape[len(self.dims) :])}
+                for name, var in template.data_vars.items()
+            }
+            template.to_zarr(
+                tmp,
+                mode="w-",
+                compute=False,
+                zarr_format=2,
+                consolidated=True,
+                encoding=encoding,
+            )
             group = zarr.open_group(tmp / GROUP, mode="w-", zarr_format=2)
             done = group.create_array(
                 "done", shape=self.shape, chunks=self.block or None, dtype="u1", fill_value=0
