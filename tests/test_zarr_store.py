@@ -106,7 +106,9 @@ def test_partial_store_resumes_only_missing(tmp_path, reference, caplog):
     path = tmp_path / "half.zarr"
     with pytest.raises(ss.StoreIncompleteError, match=r"2 block\(s\) of other processes"):
         ss.classify_grid(**KW, store=path, process_index=0, process_count=2, wait=0)
-    done = xr.open_zarr(path, group="stickslip_jax").done.values == 1
+    done = xr.open_zarr(path, group="stickslip_jax").done.values
+    assert done.dtype == np.uint8
+    done = done == 1
     want = np.zeros((4, 2), bool)
     want[[0, 2]] = True  # blocks 0 and 2: rows v0 = 1.0 and 3.0
     np.testing.assert_array_equal(done, want)

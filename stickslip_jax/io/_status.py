@@ -138,7 +138,9 @@ def combine_store(path: str | os.PathLike, *, progress: bool = False) -> xr.Data
 def _zarr_status(path) -> StoreStatus:
     store = ZarrStore(path, ZarrStore.read_config(path), writable=False)
     done = sorted(store.present())
-    mask = store.done_mask().ravel()
+    mask = np.zeros(store.n_points, bool)
+    for i in done:
+        mask[store.points(i)] = True
     counts = dict.fromkeys(STATUS_MEANINGS, 0)
     outputs = store.load()
     if "status" in outputs:

@@ -216,7 +216,7 @@ class ZarrStore:
             )
             group = zarr.open_group(tmp / GROUP, mode="w-", zarr_format=2)
             done = group.create_array(
-                "done", shape=self.shape, chunks=self.block or None, dtype="u1", fill_value=0
+                "done", shape=self.shape, chunks=self.block or None, dtype="u1", fill_value=None
             )
             done.attrs.update(
                 _ARRAY_DIMENSIONS=list(self.dims),
@@ -292,18 +292,34 @@ class ZarrStore:
         return np.ravel_multi_index(mesh, self.shape).ravel().astype(np.int64)
 
     def done_mask(self) -> np.ndarray:
-        """``done`` over the grid (bool)."""
-        return np.asarray(self.done_array[...], bool).reshape(self.shape)
+        """``done`` over the grid (bool), from the present blocks."""
+        mask = np.zeros(self.shape, bool)
+        for i in self.present():
+            mask[self.slices(i)] = True
+        return mask
 
     def present(self) -> set[int]:
-        """Indices of the blocks whose points are all done."""
-        m = self.done_mask().astype(np.uint8)
-        for ax, b in enumerate(self.block):
-            m = np.minimum.reduceat(m, np.arange(0, self.shape[ax], b), axis=ax)
-        return {int(i) for i in np.flatnonzero(m.ravel())}
+        """Indices of the blocks whose points are all done.
+
+        A block's ``done`` chunk is written once, all ones, after its data, and one Zarr
+        chunk is one file (``done/I.J``): listing the folder finds them, at a cost that
+        grows with the blocks done, not with the size of the grid.
+        """
+        found = set()
+        with os.scandir(self.path / GROUP / "done") as entries:
+            for entry in entries:
+                parts = entry.name.split(".")
+                if len(parts) == max(1, len(self.counts)) and all(p.isdigit() for p in parts):
+                    at = tuple(int(p) for p in parts)
+                    if self.counts and all(a < c for a, c in zip(at, self.counts, strict=True)):
+                        found.add(int(np.ravel_multi_index(at, self.counts)))
+                    elif not self.counts and at == (0,):
+                        found.add(0)
+        return found
 
     def has(self, index: int) -> bool:
-        return bool(np.all(self.done_array[self.slices(index)]))
+        at = np.unravel_index(index, self.counts) if self.counts else (0,)
+        return (self.path / GROUP / "done" / ".".join(str(int(a)) for a in at)).exists()
 
     def write(self, index: int, outputs: Mapping[str, np.ndarray]) -> None:
         """Store block ``index`` (``outputs``: flat, in the order of :meth:`points`)."""

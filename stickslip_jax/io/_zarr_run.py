@@ -19,6 +19,7 @@ import math
 import os
 import time
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 
 import equinox as eqx
 import jax
@@ -55,21 +56,20 @@ def output_shapes(sweep: Sweep, names) -> dict[str, tuple[tuple[int, ...], np.dt
     return {k: (tuple(v.shape[1:]), np.dtype(v.dtype)) for k, v in out.items()}
 
 
-def _compute_blocks(store: ZarrStore, sweep: Sweep, points, blocks, report=None, sleep=0.0):
-    """Compute ``blocks`` of ``store`` (``points``: the blocks' points, concatenated in
-    block order) and write each into its region; the status counts."""
+def _write_blocks(store: ZarrStore, blocks, pieces, sleep: float = 0.0) -> None:
+    for i, piece in zip(blocks, pieces, strict=True):
+        store.write(i, piece)
+        if sleep > 0:
+            time.sleep(sleep)
+
+
+def _compute_blocks(store: ZarrStore, sweep: Sweep, points, blocks, report=None) -> list[dict]:
+    """The outputs of ``blocks`` of ``store`` (``points``: the blocks' points,
+    concatenated in block order), one dict per block."""
     sizes = [len(store.points(i)) for i in blocks]
     ends = np.cumsum(sizes)
     bounds = [(int(e - s), int(e)) for s, e in zip(sizes, ends, strict=True)]
-    pieces = compute_group(sweep, points, bounds, report)
-    counts: dict[str, int] = {}
-    for i, piece in zip(blocks, pieces, strict=True):
-        store.write(i, piece)
-        for k, v in (_status_counts(piece["status"]) if "status" in piece else {}).items():
-            counts[k] = counts.get(k, 0) + v
-        if sleep > 0:
-            time.sleep(sleep)
-    return counts
+    return compute_group(sweep, points, bounds, report)
 
 
 def _sub_points(store: ZarrStore, points: Mapping[str, np.ndarray], blocks) -> dict:
@@ -98,7 +98,8 @@ def _task(path: str, config: dict, blob: bytes, x64: bool, blocks, points, sleep
         if not todo:
             return 0
         sub = {n: np.concatenate([points[k][n] for k in todo]) for n in points[0]}
-        _compute_blocks(store, sweep, sub, [blocks[k] for k in todo], sleep=sleep)
+        todo = [blocks[k] for k in todo]
+        _write_blocks(store, todo, _compute_blocks(store, sweep, sub, todo), sleep)
         return len(todo)
 
 
@@ -194,14 +195,25 @@ def run_with_zarr(
             if on_chunk is not None:
                 on_chunk(m, st.n_points)
 
-        for group in groups(todo, sweep.group_chunks):
-            fresh = [i for i in group if count == 1 or not st.has(i)]
-            for i in set(group) - set(fresh):
-                report(len(st.points(i)))
-            if fresh:
-                sub = _sub_points(st, grid.points, fresh)
-                _compute_blocks(st, sweep, sub, fresh, report, sleep)
+        # A group is written by a writer thread while the next one is computed (at
+        # most one group waits for its writes: a kill loses at most two groups).
+        with ThreadPoolExecutor(1, thread_name_prefix="stickslip_jax-zarr") as writer:
+            pending = None
+            for group in groups(todo, sweep.group_chunks):
+                fresh = [i for i in group if count == 1 or not st.has(i)]
+                for i in set(group) - set(fresh):
+                    report(len(st.points(i)))
+                if not fresh:
+                    continue
+                pieces = _compute_blocks(
+                    st, sweep, _sub_points(st, grid.points, fresh), fresh, report
+                )
+                if pending is not None:
+                    pending.result()  # a failed write raises here
+                pending = writer.submit(_write_blocks, st, fresh, pieces, sleep)
                 computed += len(fresh)
+            if pending is not None:
+                pending.result()
 
     deadline = None if wait is None else time.monotonic() + float(wait)
     while True:
