@@ -67,10 +67,11 @@ def fake_compute(pool):
 
 
 def part_stores(args, out):
+    import xarray as xr
+
     import stickslip_jax as ss
     import stickslip_jax.io._resume as resume
     import stickslip_jax.io._zarr_run as zrun
-    import xarray as xr
 
     kw = {"t_end": 20.0, "t_transient": 10.0, "chunk_size": 128}
     v0, t0 = ss.paper_axis("v0"), ss.paper_axis("T01")
@@ -127,10 +128,11 @@ def part_stores(args, out):
 
 
 def part_big(args, out):
+    import xarray as xr
+
     import stickslip_jax as ss
     import stickslip_jax.io._resume as resume
     import stickslip_jax.io._zarr_run as zrun
-    import xarray as xr
     from stickslip_jax.io import ZarrStore
 
     kw = {"t_end": 20.0, "t_transient": 10.0, "chunk_size": 128}
@@ -205,6 +207,7 @@ def part_big(args, out):
 
 def part_cluster(args, out):
     import distributed
+
     import stickslip_jax as ss
 
     root = C.BUILD / "stores"
