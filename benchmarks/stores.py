@@ -214,9 +214,10 @@ def part_cluster(args, out):
     root.mkdir(parents=True, exist_ok=True)
     rows = {}
 
-    def run(label, **kw):
-        path = root / f"{label}.zarr"
-        shutil.rmtree(path, ignore_errors=True)
+    def run(label, suffix=".zarr", **kw):
+        path = None if suffix is None else root / f"{label}{suffix}"
+        if path is not None:
+            shutil.rmtree(path, ignore_errors=True)
         t = time.perf_counter()
         ds = ss.classify_grid(store=path, **kw)
         rows[label] = time.perf_counter() - t
@@ -225,6 +226,9 @@ def part_cluster(args, out):
 
     local = run("local_cold")
     run("local_warm")
+    run("local_no_store_warm", suffix=None)
+    run("local_folder_warm", suffix="")
+    run("local_warm_again")
     with (
         distributed.LocalCluster(
             n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
@@ -238,6 +242,10 @@ def part_cluster(args, out):
             assert np.array_equal(ds[n].values, local[n].values, equal_nan=True), n
     rows["identical"] = True
     rows["warm_ratio_cluster_over_local"] = rows["cluster_warm"] / rows["local_warm"]
+    rows["warm_ratio_zarr_over_no_store"] = rows["local_warm"] / rows["local_no_store_warm"]
+    rows["warm_ratio_folder_over_no_store"] = (
+        rows["local_folder_warm"] / rows["local_no_store_warm"]
+    )
     print(rows, flush=True)
     out["cluster"] = rows
 

@@ -74,7 +74,7 @@ def store_status(path: str | os.PathLike) -> StoreStatus:
         chunk_size=store.chunk_size,
         n_chunks=store.n_chunks,
         done=tuple(done),
-        missing=tuple(i for i in range(store.n_chunks) if i not in set(done)),
+        missing=tuple(sorted(set(range(store.n_chunks)) - set(done))),
         points_done=points_done,
         status_counts=counts,
     )
@@ -138,15 +138,16 @@ def combine_store(path: str | os.PathLike, *, progress: bool = False) -> xr.Data
 def _zarr_status(path) -> StoreStatus:
     store = ZarrStore(path, ZarrStore.read_config(path), writable=False)
     done = sorted(store.present())
-    mask = np.zeros(store.n_points, bool)
-    for i in done:
-        mask[store.points(i)] = True
     counts = dict.fromkeys(STATUS_MEANINGS, 0)
-    outputs = store.load()
-    if "status" in outputs:
-        codes = np.bincount(outputs["status"][mask], minlength=len(counts))
-        for code, c in enumerate(codes[: len(counts)]):
-            counts[STATUS_MEANINGS[code]] += int(c)
+    points_done = 0
+    status = store.array("status")
+    for i in done:  # reads the done blocks only: the cost grows with them
+        region = store.slices(i)
+        points_done += int(np.prod([s.stop - s.start for s in region]))
+        if status is not None:
+            codes = np.bincount(np.asarray(status[region]).ravel(), minlength=len(counts))
+            for code, c in enumerate(codes[: len(counts)]):
+                counts[STATUS_MEANINGS[code]] += int(c)
     return StoreStatus(
         path=store.path,
         config=store.config,
@@ -154,7 +155,7 @@ def _zarr_status(path) -> StoreStatus:
         chunk_size=int(store.config["layout"]["chunk_size"]),
         n_chunks=store.n_chunks,
         done=tuple(done),
-        missing=tuple(i for i in range(store.n_chunks) if i not in set(done)),
-        points_done=int(mask.sum()),
+        missing=tuple(sorted(set(range(store.n_chunks)) - set(done))),
+        points_done=points_done,
         status_counts=counts,
     )

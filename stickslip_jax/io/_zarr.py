@@ -332,6 +332,11 @@ class ZarrStore:
         except (OSError, PermissionError) as e:
             raise self.write_failure(f"block {index}", e) from e
 
+    def array(self, name: str):
+        """The Zarr array of variable ``name`` (``None`` when the store has none)."""
+        root = self.zarr.open_group(self.path, mode="r", zarr_format=2, use_consolidated=True)
+        return root[name] if name in root else None
+
     def load(self) -> dict[str, np.ndarray]:
         """The stored outputs as flat ``(N, ...)`` arrays (raw values, as computed)."""
         with xr.open_zarr(
