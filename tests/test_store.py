@@ -466,4 +466,10 @@ def test_progress_rate_excludes_compilation():
     assert bar.rate > 40.0  # 10 points in ~0.05 s, not in 0.5 s (20 points/s)
     eta = log.getvalue().splitlines()[-1]
     assert re.search(r"<00:0\d,", eta), eta  # ETA seconds, not minutes
-    bar.finish()
+    # Compilation after the last draw (a later pass) still leaves the closing line.
+    time.sleep(0.3)
+    jax.monitoring.record_event_duration_secs("/jax/core/compile/backend_compile_duration", 0.25)
+    n_lines = len(log.getvalue().splitlines())
+    bar.finish("done")
+    lines = log.getvalue().splitlines()
+    assert len(lines) == n_lines + 2 and "20/1000" in lines[-2], lines

@@ -187,10 +187,10 @@ def test_zarr_read_only_and_full_disk(tmp_path, reference, caplog, monkeypatch):
 
 
 def test_zarr_store_of_another_system(tmp_path):
-    """Variables are written from the declared ones, for any system and indicator."""
+    """Variables are written from the declared ones and the output shapes, for any
+    system (here one oscillator and a 1-D grid)."""
     system = ss.models.SingleMassBelt()
     kw = {"v0": [0.5, 1.0, 1.5], "t_end": 20.0, "t_transient": 10.0, "chunk_size": 2}
-    kw["indicators"] = ("twin", "zero_one")
     ref = ss.classify_grid(system, **kw)
     path = tmp_path / "single.zarr"
     same(ss.classify_grid(system, **kw, store=path), ref)

@@ -149,6 +149,8 @@ class Progress:
         seconds = compile_seconds()
         bar = self._bar
         bar.start_t = min(bar.start_t + seconds - self._compiled, bar._time())
+        # tqdm's close() draws nothing when the last draw precedes start_t.
+        bar.last_print_t = max(bar.last_print_t, bar.start_t)
         self._compiled = seconds
 
     @property
