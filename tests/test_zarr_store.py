@@ -257,3 +257,15 @@ def test_zarr_sigkill_then_resume(tmp_path, reference, caplog):
     caplog.set_level(logging.INFO, logger="stickslip_jax")
     same(ss.classify_grid(**KW, store=path), reference)
     assert computed(caplog.text) == N_BLOCKS - len(survived)
+
+
+@pytest.mark.slow
+def test_zarr_store_of_a_single_point(tmp_path):
+    """No swept parameter: one block of one point, region of no dimensions."""
+    kw = {"v0": 1.0, "T01": 30.0, "T02": 19.62, "t_end": 20.0, "t_transient": 10.0}
+    ref = ss.classify_grid(**kw)
+    path = tmp_path / "point.zarr"
+    same(ss.classify_grid(**kw, store=path), ref)
+    with xr.open_zarr(path) as lazy:
+        same(lazy.load(), ref)
+    assert ss.store_status(path).done == (0,)

@@ -216,7 +216,7 @@ class ZarrStore:
             )
             group = zarr.open_group(tmp / GROUP, mode="w-", zarr_format=2)
             done = group.create_array(
-                "done", shape=self.shape, chunks=self.block or None, dtype="u1", fill_value=None
+                "done", shape=self.shape, chunks=self.block, dtype="u1", fill_value=None
             )
             done.attrs.update(
                 _ARRAY_DIMENSIONS=list(self.dims),
