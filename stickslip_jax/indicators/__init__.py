@@ -3,6 +3,7 @@ reductions of the vmapped solves of one grid point."""
 
 from ._base import (
     AbstractIndicator as AbstractIndicator,
+    AbstractMonitoringIndicator as AbstractMonitoringIndicator,
     PointContext as PointContext,
     Variable as Variable,
     flags as flags,
@@ -10,6 +11,11 @@ from ._base import (
 )
 from ._benettin import lyapunov_exponent as lyapunov_exponent
 from ._lyapunov import LyapunovExponent as LyapunovExponent
+from ._maxima import (
+    MaximaIndicator as MaximaIndicator,
+    periodicity_meanings as periodicity_meanings,
+    repeat_order as repeat_order,
+)
 from ._orbit import (
     OrbitTest as OrbitTest,
     hausdorff_polyline as hausdorff_polyline,
@@ -17,6 +23,7 @@ from ._orbit import (
 )
 from ._point import (
     CORE_VARIABLES as CORE_VARIABLES,
+    MONITOR_PREFIX as MONITOR_PREFIX,
     STICK_CLASS_EDGES as STICK_CLASS_EDGES,
     STICK_CLASS_MEANINGS as STICK_CLASS_MEANINGS,
     classify_point as classify_point,
@@ -30,7 +37,7 @@ from ._registry import (
     indicators_config as indicators_config,
     resolve_indicators as resolve_indicators,
 )
-from ._twin import TwinTest as TwinTest
+from ._twin import TwinTest as TwinTest, twin_verdict as twin_verdict
 from ._zero_one import (
     ZeroOneTest as ZeroOneTest,
     zero_one_frequencies as zero_one_frequencies,

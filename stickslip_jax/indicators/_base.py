@@ -5,9 +5,13 @@ it adds to the Dataset (:class:`Variable`), and :meth:`AbstractIndicator.compute
 which takes the :class:`PointContext` of one grid point (the system, the resolved
 protocol and numerics, the nominal solve's amplitudes and, when the indicator uses it,
 the shared twin solve) and returns its outputs. The batch vmaps it with everything
-else. The built-in ones are the paper's twin test (``"twin"``), Benettin's largest
-Lyapunov exponent (``"lyapunov"``), the phase-aware orbit test (``"orbit"``) and the 0-1
-test (``"zero_one"``); a user's subclass is used as it is.
+else. An :class:`AbstractMonitoringIndicator` also folds a monitor of its own into the
+nominal solve (a reduction inside the solver loop, e.g. the local maxima of ``x_i``);
+its final accumulator reaches :meth:`~AbstractIndicator.compute` as
+``PointContext.monitors[name]``. The built-in ones are the paper's twin test
+(``"twin"``), Benettin's largest Lyapunov exponent (``"lyapunov"``), the phase-aware
+orbit test (``"orbit"``), the 0-1 test (``"zero_one"``) and the orbit-diagram maxima
+with their periodicity (``"maxima"``); a user's subclass is used as it is.
 """
 
 from __future__ import annotations
@@ -22,10 +26,11 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..models import AbstractBeltSystem
-from ..numerics import Args, ResolvedNumerics, ResolvedProtocol, SolveOutput
+from ..numerics import AbstractMonitor, Args, ResolvedNumerics, ResolvedProtocol, SolveOutput
 
 __all__ = [
     "AbstractIndicator",
+    "AbstractMonitoringIndicator",
     "PointContext",
     "Variable",
     "flags",
@@ -50,21 +55,51 @@ class Variable:
     - ``name``; ``attrs``: CF attributes (``long_name`` and ``units`` at least).
     - ``per_oscillator``: whether it has the ``oscillator`` dimension (a trailing axis
       of size ``n`` in the indicator's output), else one value per point.
-    - ``kind``: ``"float"`` (NaN where the point's solves failed), ``"flag"`` (0/1,
-      0 where they failed), or ``"status"`` (a status flag of the indicator's own
-      solve, never masked).
+    - ``kind``: ``"float"`` (NaN where the point's solves failed), ``"flag"`` (a small
+      category, ``int8``, 0 where they failed), ``"count"`` (an ``int32`` count, 0
+      where they failed), or ``"status"`` (a status flag of the indicator's own solve,
+      never masked).
+    - ``trailing``: ``(dimension name, size)`` of one more trailing axis (after
+      ``oscillator`` when there is one), e.g. ``("maximum", 64)`` for a fixed-size
+      buffer per point; ``None`` (default) for none.
     """
 
     name: str
     attrs: dict
     per_oscillator: bool
     kind: str = "float"
+    trailing: tuple[str, int] | None = None
 
     def __post_init__(self):
-        if self.kind not in ("float", "flag", "status"):
+        if self.kind not in ("float", "flag", "count", "status"):
             raise ValueError(f"Variable {self.name!r}: unknown kind {self.kind!r}.")
         if "long_name" not in self.attrs or "units" not in self.attrs:
             raise ValueError(f"Variable {self.name!r} needs `long_name` and `units` attributes.")
+        if self.trailing is not None:
+            ok = (
+                isinstance(self.trailing, tuple)
+                and len(self.trailing) == 2
+                and isinstance(self.trailing[0], str)
+                and self.trailing[0] not in ("", "oscillator")
+                and isinstance(self.trailing[1], int | np.integer)
+                and not isinstance(self.trailing[1], bool)
+                and self.trailing[1] > 0
+            )
+            if not ok:
+                raise ValueError(
+                    f"Variable {self.name!r}: `trailing` must be (dimension name, positive "
+                    f"size) with a name other than 'oscillator', got {self.trailing!r}."
+                )
+
+    def trailing_shape(self, n: int) -> tuple[int, ...]:
+        """The shape of one point's value for ``n`` oscillators."""
+        extra = () if self.trailing is None else (int(self.trailing[1]),)
+        return ((n,) if self.per_oscillator else ()) + extra
+
+    def trailing_dims(self) -> tuple[str, ...]:
+        """The dimension names after the grid's."""
+        extra = () if self.trailing is None else (self.trailing[0],)
+        return (("oscillator",) if self.per_oscillator else ()) + extra
 
 
 class PointContext(eqx.Module):
@@ -77,6 +112,8 @@ class PointContext(eqx.Module):
     - ``twin``: the shared nominal-plus-twin solve (``acc`` is ``max |x_i - x~_i|``
       over the window, ``ys`` its samples at ``twin_times``), or ``None`` when no
       selected indicator uses it.
+    - ``monitors``: by indicator name, the final accumulator of the nominal solve's
+      monitor of each :class:`AbstractMonitoringIndicator` (empty without one).
     """
 
     system: AbstractBeltSystem
@@ -85,6 +122,7 @@ class PointContext(eqx.Module):
     args: Args
     amplitude: Float[Array, " n"]
     twin: SolveOutput | None
+    monitors: dict = eqx.field(default_factory=dict)
 
 
 class AbstractIndicator(eqx.Module):
@@ -120,6 +158,22 @@ class AbstractIndicator(eqx.Module):
     @abc.abstractmethod
     def compute(self, point: PointContext) -> dict[str, Array]:
         """The outputs of one point, one array per variable of :meth:`variables`."""
+
+
+class AbstractMonitoringIndicator(AbstractIndicator):
+    """An indicator that also folds a monitor of its own into the nominal solve.
+
+    :meth:`nominal_monitor` gives an :class:`~stickslip_jax.numerics.AbstractMonitor`
+    whose accumulator is a flat ``dict`` of arrays; it runs beside the nominal solve's
+    own reductions (same steps, no stored trajectory; they are unchanged by it), and
+    its final accumulator reaches :meth:`~AbstractIndicator.compute` as
+    ``point.monitors[self.name]``. Its ``adjust_state`` must not change the state (the
+    nominal trajectory is everyone's).
+    """
+
+    @abc.abstractmethod
+    def nominal_monitor(self) -> AbstractMonitor:
+        """The monitor to fold into the nominal solve."""
 
 
 def number(owner: str, name: str, value, *, positive=True, allow_zero=False) -> float:

@@ -23,12 +23,13 @@ import numpy as np
 from jaxtyping import Array
 
 from ..models import AbstractBeltSystem
-from ..monitors import DivergenceMonitor, WindowMonitor, close_stick_statistics
+from ..monitors import DivergenceMonitor, MonitorTuple, WindowMonitor, close_stick_statistics
 from ..numerics import STATUS_MEANINGS, Args, ResolvedNumerics, ResolvedProtocol, solve_copies
-from ._base import PointContext, Variable, flags
+from ._base import AbstractMonitoringIndicator, PointContext, Variable, flags
 
 __all__ = [
     "CORE_VARIABLES",
+    "MONITOR_PREFIX",
     "STICK_CLASS_EDGES",
     "STICK_CLASS_MEANINGS",
     "classify_point",
@@ -108,6 +109,15 @@ CORE_VARIABLES: tuple[Variable, ...] = (
 )
 
 
+#: Prefix of the nominal pass's outputs that carry an indicator's monitor accumulator:
+#: ``f"{MONITOR_PREFIX}{indicator name}.{key}"``.
+MONITOR_PREFIX: str = "monitor."
+
+
+def _monitoring(numerics: ResolvedNumerics) -> tuple[AbstractMonitoringIndicator, ...]:
+    return tuple(i for i in numerics.indicators if isinstance(i, AbstractMonitoringIndicator))
+
+
 def make_args(
     system: AbstractBeltSystem, protocol: ResolvedProtocol, numerics: ResolvedNumerics
 ) -> Args:
@@ -142,13 +152,21 @@ def nominal_pass(
     status), ``stick_longest`` [s], ``stick_count`` and ``stick_total`` [s] (inside the
     analysis window); per point ``status`` and ``n_steps`` (accepted steps). The twin
     solve's initial shift needs ``amplitude``, so a sweep runs this pass over its points
-    first; ``n_steps`` then orders the points of :func:`twin_pass`.
+    first; ``n_steps`` then orders the points of :func:`twin_pass`. The monitor of
+    each :class:`~stickslip_jax.indicators.AbstractMonitoringIndicator` runs in the same
+    solve; its final accumulator's entries are returned as
+    ``f"{MONITOR_PREFIX}{name}.{key}"``.
     """
     args = make_args(system, protocol, numerics)
-    nominal = _solve(protocol.y0[None], args, numerics, WindowMonitor())
-    acc = nominal.acc
+    extra = _monitoring(numerics)
+    if extra:
+        monitor = MonitorTuple((WindowMonitor(), *(i.nominal_monitor() for i in extra)))
+    else:
+        monitor = WindowMonitor()  # the default path, unchanged
+    nominal = _solve(protocol.y0[None], args, numerics, monitor)
+    acc = nominal.acc[0] if extra else nominal.acc
     sticks = close_stick_statistics(acc, nominal.y, args)
-    return {
+    out = {
         "amplitude": 0.5 * (acc["xmax"] - acc["xmin"]),
         "stick_longest": sticks["longest"],
         "stick_count": sticks["count"],
@@ -156,6 +174,14 @@ def nominal_pass(
         "status": nominal.status,
         "n_steps": nominal.num_accepted_steps,
     }
+    for ind, own in zip(extra, nominal.acc[1:] if extra else (), strict=True):
+        if not isinstance(own, dict):
+            raise TypeError(
+                f"the nominal monitor of indicator {ind.name!r} must accumulate a dict of "
+                f"arrays, got {type(own).__name__}."
+            )
+        out.update({f"{MONITOR_PREFIX}{ind.name}.{k}": v for k, v in own.items()})
+    return out
 
 
 def twin_shift(protocol: ResolvedProtocol, amplitude: Array) -> Array:
@@ -197,7 +223,13 @@ def twin_pass(
         twin = _solve(pair, args, numerics, DivergenceMonitor(), ts=times[0] if times else None)
         statuses.append(twin.status)
         n_steps = n_steps + twin.num_accepted_steps
-    point = PointContext(system, protocol, numerics, args, amplitude, twin)
+    monitors = {}
+    for ind in _monitoring(numerics):
+        prefix = f"{MONITOR_PREFIX}{ind.name}."
+        monitors[ind.name] = {
+            k[len(prefix) :]: v for k, v in nominal.items() if k.startswith(prefix)
+        }
+    point = PointContext(system, protocol, numerics, args, amplitude, twin, monitors)
     outputs: dict[str, tuple[Variable, Array]] = {}
     for ind in indicators:
         values = ind.compute(point)
@@ -222,7 +254,9 @@ def twin_pass(
         return jnp.where(failed, nan, a)
 
     def flag(a):
-        return jnp.where(failed, False, a).astype(jnp.int8)
+        a = jnp.asarray(a)
+        zero = False if a.dtype == jnp.bool_ else 0  # a 0/1 flag or a category
+        return jnp.where(failed, zero, a).astype(jnp.int8)
 
     result = {
         "amplitude": fl(amplitude),
@@ -239,6 +273,8 @@ def twin_pass(
             result[name] = fl(jnp.asarray(value, q0.dtype))
         elif var.kind == "flag":
             result[name] = flag(value)
+        elif var.kind == "count":
+            result[name] = jnp.where(failed, 0, value).astype(jnp.int32)
         else:
             result[name] = jnp.asarray(value).astype(jnp.int8)
     return result

@@ -12,6 +12,7 @@ from collections.abc import Iterable
 
 from ._base import AbstractIndicator, Variable
 from ._lyapunov import LyapunovExponent
+from ._maxima import MaximaIndicator
 from ._orbit import OrbitTest
 from ._twin import TwinTest
 from ._zero_one import ZeroOneTest
@@ -28,6 +29,7 @@ _BUILTIN: dict[str, type[AbstractIndicator]] = {
     "lyapunov": LyapunovExponent,
     "orbit": OrbitTest,
     "zero_one": ZeroOneTest,
+    "maxima": MaximaIndicator,
 }
 
 #: Names of the built-in indicators, in the order they are computed and listed.

@@ -8,7 +8,14 @@ import jax.numpy as jnp
 
 from ._base import AbstractIndicator, Variable, flags, safe_ratio
 
-__all__ = ["TwinTest"]
+__all__ = ["TwinTest", "twin_verdict"]
+
+
+def twin_verdict(point):
+    """``(divergence, chaotic)`` per oscillator of the shared twin solve: eq. (6),
+    ``D_i = max |x_i - x~_i| / A_i > alpha``."""
+    divergence = safe_ratio(point.twin.acc, point.amplitude)
+    return divergence, divergence > point.protocol.alpha
 
 
 class TwinTest(AbstractIndicator):
@@ -71,8 +78,7 @@ class TwinTest(AbstractIndicator):
         return None
 
     def compute(self, point):
-        divergence = safe_ratio(point.twin.acc, point.amplitude)
-        chaotic = divergence > point.protocol.alpha
+        divergence, chaotic = twin_verdict(point)
         return {
             "divergence": divergence,
             "chaotic": chaotic,

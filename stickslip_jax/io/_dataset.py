@@ -1,10 +1,11 @@
 """Reductions -> Dataset: the xarray/CF layout of the results.
 
 Each swept parameter is a dimension coordinate named after it, per-oscillator
-quantities have an ``oscillator`` dimension ``1 .. n``, fixed parameters are scalar
-coordinates, categories are integers with CF ``flag_values`` / ``flag_meanings``, and
-the configuration is stored in netCDF-safe attributes (numbers, strings and a JSON
-string; no bools, dicts or None).
+quantities have an ``oscillator`` dimension ``1 .. n`` (and a variable with a
+``trailing`` axis, e.g. a buffer of maxima, one more dimension after it), fixed
+parameters are scalar coordinates, categories are integers with CF ``flag_values`` /
+``flag_meanings``, and the configuration is stored in netCDF-safe attributes (numbers,
+strings and a JSON string; no bools, dicts or None).
 """
 
 from __future__ import annotations
@@ -46,20 +47,27 @@ def _json_safe(value):
 
 
 def variable_to_json(var: Variable) -> dict:
-    """A :class:`~stickslip_jax.indicators.Variable` as JSON-safe data."""
-    return {
+    """A :class:`~stickslip_jax.indicators.Variable` as JSON-safe data (``trailing``
+    only when it has one, so that the stores of other variables keep their
+    configuration)."""
+    data = {
         "name": var.name,
         "attrs": {k: _json_safe(v) for k, v in var.attrs.items()},
         "per_oscillator": bool(var.per_oscillator),
         "kind": var.kind,
     }
+    if var.trailing is not None:
+        data["trailing"] = [var.trailing[0], int(var.trailing[1])]
+    return data
 
 
 def variable_from_json(data: Mapping) -> Variable:
     attrs = dict(data["attrs"])
     if "flag_values" in attrs:
         attrs["flag_values"] = np.asarray(attrs["flag_values"], np.int8)
-    return Variable(data["name"], attrs, bool(data["per_oscillator"]), data["kind"])
+    trailing = data.get("trailing")
+    trailing = None if trailing is None else (str(trailing[0]), int(trailing[1]))
+    return Variable(data["name"], attrs, bool(data["per_oscillator"]), data["kind"], trailing)
 
 
 def global_attrs(title: str, config: Mapping[str, object]) -> dict:
@@ -147,12 +155,9 @@ def build_dataset(
         if var.name not in outputs:
             continue
         arr = np.asarray(outputs[var.name])
-        if var.per_oscillator:
-            data_vars[var.name] = xr.Variable(
-                (*dims, "oscillator"), arr.reshape(*shape, n), var.attrs
-            )
-        else:
-            data_vars[var.name] = xr.Variable(dims, arr.reshape(shape), var.attrs)
+        data_vars[var.name] = xr.Variable(
+            (*dims, *var.trailing_dims()), arr.reshape(*shape, *var.trailing_shape(n)), var.attrs
+        )
     return xr.Dataset(
         data_vars,
         coords=parameter_coords(axes, scalars, metadata, n),

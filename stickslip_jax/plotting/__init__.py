@@ -15,6 +15,9 @@ paper's two, chains of blocks):
   oscillator, :func:`plot_chaos_strips` and :func:`plot_stick_class_strips`;
 * all of it at once, one column per oscillator (or strips for a 1-D sweep),
   :func:`plot_classification`;
+* orbit (bifurcation) diagrams, the local maxima of ``x_i`` against a swept parameter with
+  the twin test's verdict, :func:`plot_orbit_diagram`, and the periodicity (period-n /
+  aperiodic regular / chaotic) as a map or strips, :func:`plot_periodicity_map`;
 * Figures 7-13 -- phase portraits ``x_i`` vs ``x_i'`` with the stick segments highlighted,
   :func:`plot_phase_portrait`, and plain time histories, :func:`plot_time_series`.
 
@@ -38,7 +41,7 @@ Phase portraits draw the orbit thin and dark and the stick segments thick and or
 Layout: ``_common`` (result type, styles, oscillator selection), ``_grid`` (cells and the
 categorical mesh), ``_maps`` (chaos and stick-class maps), ``_strips`` (the same as strips
 of a 1-D sweep), ``_classification`` (congruence map, summary figure), ``_trajectories``
-(phase portraits, time series).
+(phase portraits, time series), ``_orbit`` (orbit diagrams, periodicity maps).
 """
 
 from ._classification import (
@@ -49,6 +52,10 @@ from ._common import PlotResult as PlotResult
 from ._maps import (
     plot_chaos_map as plot_chaos_map,
     plot_stick_class_map as plot_stick_class_map,
+)
+from ._orbit import (
+    plot_orbit_diagram as plot_orbit_diagram,
+    plot_periodicity_map as plot_periodicity_map,
 )
 from ._strips import (
     plot_chaos_strips as plot_chaos_strips,
@@ -65,6 +72,8 @@ __all__ = [
     "plot_chaos_map",
     "plot_chaos_strips",
     "plot_classification",
+    "plot_orbit_diagram",
+    "plot_periodicity_map",
     "plot_phase_portrait",
     "plot_stick_class_map",
     "plot_stick_class_strips",

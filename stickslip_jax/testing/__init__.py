@@ -53,6 +53,10 @@ from ._laws import (
     InverseVelocityLaw as InverseVelocityLaw,
     StribeckLaw as StribeckLaw,
 )
+from ._maxima import (
+    exact_maxima as exact_maxima,
+    sequence_period as sequence_period,
+)
 from ._system import (
     FREE as FREE,
     MODE_NAMES as MODE_NAMES,
