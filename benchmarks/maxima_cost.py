@@ -66,40 +66,65 @@ def main(argv=None) -> dict:
     def call(name):
         return ss.classify_grid(indicators=runs[name], **grid)
 
-    first, times, out = {}, {k: [] for k in runs}, {}
+    first, times, cpu, out = {}, {k: [] for k in runs}, {k: [] for k in runs}, {}
     for name in runs:
         out[name], first[name], _ = C.timed(lambda name=name: call(name))
     for _ in range(args.reps):
         for name in runs:
-            out[name], w, _ = C.timed(lambda name=name: call(name))
+            out[name], w, c = C.timed(lambda name=name: call(name))
             times[name].append(w)
+            cpu[name].append(c)
     base, new = out["twin"], out["twin+maxima"]
     same = all(
         np.array_equal(base[v].values, new[v].values, equal_nan=True) for v in base.data_vars
     )
     med = {k: statistics.median(v) for k, v in times.items()}
+    med_cpu = {k: statistics.median(v) for k, v in cpu.items()}
+    best = {k: min(v) for k, v in times.items()}
     ratio = med["twin+maxima"] / med["twin"]
+    ratio_cpu = med_cpu["twin+maxima"] / med_cpu["twin"]
+    ratio_best = best["twin+maxima"] / best["twin"]
     pairs = [b / a for a, b in zip(times["twin"], times["twin+maxima"], strict=True)]
-    counts = np.bincount(new.periodicity.values.ravel(), minlength=19).tolist()
-    print(
-        C.table(
-            ["indicators", "first call [s]", "steady runs [s]", "median [s]"],
-            [[k, first[k], ", ".join(f"{t:.2f}" for t in times[k]), med[k]] for k in runs],
+    meanings = new.periodicity.attrs["flag_meanings"].split()
+    counts = dict(
+        zip(
+            meanings,
+            np.bincount(new.periodicity.values.ravel(), minlength=len(meanings)).tolist(),
+            strict=True,
         )
     )
     print(
-        f"\nratio twin+maxima / twin (medians): {ratio:.3f}; per pair: "
-        + ", ".join(f"{r:.3f}" for r in pairs)
+        C.table(
+            [
+                "indicators",
+                "first call [s]",
+                "steady runs [s]",
+                "median [s]",
+                "min [s]",
+                "median CPU [s]",
+            ],
+            [
+                [k, first[k], ", ".join(f"{t:.2f}" for t in times[k]), med[k], best[k], med_cpu[k]]
+                for k in runs
+            ],
+        )
+    )
+    print(
+        f"\nratio twin+maxima / twin: wall medians {ratio:.3f}, wall minima {ratio_best:.3f}, "
+        f"CPU medians {ratio_cpu:.3f}; wall per pair: " + ", ".join(f"{r:.3f}" for r in pairs)
     )
     print(f"default variables bit for bit equal: {same}")
     print(f"max n_maxima {int(new.n_maxima.max())}, overflow {int(new.maxima_overflow.sum())}")
-    print(f"periodicity counts (values 0..18): {counts}")
+    print(f"periodicity counts (oscillator-points): {counts}")
     payload = {
         "info": info,
         "first_call_s": first,
         "steady_s": times,
         "median_s": med,
+        "cpu_s": cpu,
         "ratio": ratio,
+        "ratio_min": ratio_best,
+        "ratio_cpu": ratio_cpu,
         "pair_ratios": pairs,
         "bitwise_equal_default_variables": same,
         "periodicity_counts": counts,

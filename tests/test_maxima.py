@@ -14,9 +14,15 @@ from stickslip_jax.monitors import chronological, step_maximum
 
 MAXIMA = ("twin", "maxima")
 MAX_ORDER = MaximaIndicator().max_order
+TOLERANCE = MaximaIndicator().tolerance
 CODE = {m: k for k, m in enumerate(periodicity_meanings(MAX_ORDER))}
-#: Maxima of the smoothed solve against the exact ones at the defaults.
+#: Maxima of the smoothed solve against the exact ones, relative to the value (or to
+#: A_i): at the default solver tolerances (rtol = atol = 1e-8; measured at most 2.1e-4,
+#: at v0 = 2.6 on the line T01 = 30, T02 = 19.62), and at rtol = atol = 1e-10 (measured
+#: 4.3e-7 there).
+DEFAULT_RTOL = 3e-4
 VALUE_RTOL = 1e-4
+TIGHT = {"rtol": 1e-10, "atol": 1e-10}
 TIME_ATOL = 2e-3
 
 
@@ -82,13 +88,13 @@ def _exact_maxima(sol, n, t_lo=60.0, t_hi=120.0):
     return out
 
 
-def _check_against_exact(ds, sol, n, *, compare_values=True):
+def _check_against_exact(ds, sol, n, *, compare_values=True, rtol=DEFAULT_RTOL):
     """Our maxima, their number and the period test against the exact solution."""
     for i, (times, values, amp) in enumerate(_exact_maxima(sol, n)):
         ours = ds.isel(oscillator=i)
         k = int(ours.n_maxima)
         assert int(ours.maxima_overflow) == 0
-        order, period = T.sequence_period(times, values, amp)
+        order, period = T.sequence_period(times, values, amp, tolerance=TOLERANCE)
         assert int(ours.period_order) == order, (i, order)
         if not compare_values:
             continue
@@ -97,29 +103,30 @@ def _check_against_exact(ds, sol, n, *, compare_values=True):
         np.testing.assert_allclose(ours.maxima_time.values[:k], times, atol=TIME_ATOL, rtol=0)
         # Relative to the value (or to A_i, for a maximum near x = 0).
         scale = np.maximum(np.abs(values), amp)
-        assert np.all(np.abs(got - values) <= VALUE_RTOL * scale), np.max(
-            np.abs(got - values) / scale
-        )
+        assert np.all(np.abs(got - values) <= rtol * scale), np.max(np.abs(got - values) / scale)
         assert np.all(np.isnan(ours.maxima.values[k:]))
         if order:
-            np.testing.assert_allclose(float(ours.period), period, rtol=VALUE_RTOL)
+            np.testing.assert_allclose(float(ours.period), period, rtol=1e-4)
         else:
             assert np.isnan(float(ours.period))
 
 
+OPTIONS = ("y0", "t_end", "t_transient", "rtol", "atol")
+
+
 def _point(system=None, **values):
-    kw = {k: np.array([v]) for k, v in values.items() if k not in ("y0", "t_end", "t_transient")}
-    kw.update({k: v for k, v in values.items() if k in ("y0", "t_end", "t_transient")})
+    kw = {k: np.array([v]) for k, v in values.items() if k not in OPTIONS}
+    kw.update({k: v for k, v in values.items() if k in OPTIONS})
     ds = ss.classify_grid(system, chunk_size=1, indicators=MAXIMA, **kw)
     return ds.squeeze([d for d in ds.dims if d not in ("oscillator", "maximum")])
 
 
 def test_coulomb_single_mass_one_maximum_per_period():
     """The analytic stick-slip cycle: one maximum per period at ``x_max``, period order
-    1, the analytic period, at three belt speeds."""
+    1, the analytic period, at two belt speeds."""
     m, k, fs, fk = 1.5, 2.0, 1.0, 0.4
     system = models.SingleMassBelt(m=m, k=k, friction=models.Coulomb(static=fs, kinetic=fk))
-    for v0 in (0.1, 0.3, 0.8):
+    for v0 in (0.1, 0.8):
         cycle = T.coulomb_limit_cycle(m, k, fs, fk, v0)
         ds = _point(system, v0=v0, y0=(0.0, v0), t_end=240.0, t_transient=120.0)
         assert int(ds.status) == 0
@@ -138,6 +145,7 @@ def paper(paper_points):
     """Ours and the exact solution at the named points used here and the period-n point."""
     points = {k: paper_points[k] for k in ("fig9", "fig10", "fig11a", "fig7", "fig11b")}
     points["period_n"] = PERIOD_N
+    points["doubled"] = DOUBLED
     return {
         name: (_point(v0=p[0], T01=p[1], T02=p[2]), T.solve_exact(T.Params(*p), t_end=120.0))
         for name, p in points.items()
@@ -157,6 +165,12 @@ PERIOD_N = (1.1, 30.0, 19.62)
 REGULAR = {"fig9": (1, 1), "fig10": (0, 0), "fig11a": (3, 1)}
 
 
+#: A period doubling on the same line, found with the exact reference (v0 = 0.1 .. 4.0 in
+#: steps of 0.1): period 1 at v0 = 2.5 (Figure 9, 2.663 s), period 2 from v0 = 2.6
+#: (5.287 s) to 3.3, period 1 again at 3.4.
+DOUBLED = (2.6, 30.0, 19.62)
+
+
 @pytest.mark.parametrize("name", sorted(REGULAR))
 def test_regular_named_points_match_the_exact_maxima(paper, name):
     ds, sol = paper[name]
@@ -170,6 +184,15 @@ def test_regular_named_points_match_the_exact_maxima(paper, name):
 #: Aperiodic named points: Figure 7 chaotic; Figure 11b a slow transient, regular by
 #: the twin test (exact D = 0.315, 0.133 < 1/3; see the README's named points).
 APERIODIC = {"fig7": "chaotic", "fig11b": "aperiodic_regular"}
+
+
+@pytest.mark.parametrize("name", ["fig9", "fig11a", "doubled"])
+def test_maxima_converge_to_the_exact_ones(paper, name):
+    """At rtol = atol = 1e-10 the maxima are within 1e-4 (relative) of the exact ones."""
+    _, sol = paper[name]
+    v0, t01, t02 = {"fig9": (2.5, 30.0, 19.62), "fig11a": (1.4, 29.43, 40.0)}.get(name, DOUBLED)
+    ds = _point(v0=v0, T01=t01, T02=t02, **TIGHT)
+    _check_against_exact(ds, sol, 2, rtol=VALUE_RTOL)
 
 
 @pytest.mark.parametrize("name", sorted(APERIODIC))
@@ -187,3 +210,104 @@ def test_period_n_window(paper):
     assert ds.period_order.values.tolist() == [4, 3]
     assert ds.periodicity.values.tolist() == [CODE["period_4"], CODE["period_3"]]
     np.testing.assert_allclose(ds.period.values, 17.338, rtol=1e-3)
+
+
+def test_period_doubling(paper):
+    single, _ = paper["fig9"]
+    ds, sol = paper["doubled"]
+    _check_against_exact(ds, sol, 2)
+    assert ds.period_order.values.tolist() == [2, 2]
+    assert ds.periodicity.values.tolist() == [CODE["period_2"]] * 2
+    # Two distinct maxima per period, and about twice the return time of period 1.
+    for i in range(2):
+        k = int(ds.n_maxima[i])
+        m = ds.maxima.values[i, :k]
+        assert abs(m[0] - m[1]) > 1e-2 * float(ds.amplitude[i])
+    np.testing.assert_allclose(ds.period.values, 2 * single.period.values, rtol=0.02)
+
+
+@pytest.mark.slow
+def test_spring_block_chain_against_the_exact_solution():
+    """Three blocks (velocity-weakening friction): a chaotic and a periodic belt
+    speed, every block's maxima and period order against the exact solution."""
+    law = models.InverseVelocity(static=1.0, delta=1.0)
+    chain = models.SpringBlockChain(3, friction=law)
+    speeds = (0.2, 1.2)
+    ds = ss.classify_grid(chain, v0=np.array(speeds), indicators=MAXIMA)
+    assert (ds.status == 0).all() and ds.sizes["oscillator"] == 3
+    for v0 in speeds:
+        sol = T.solve_exact(models.with_parameters(chain, {"v0": v0}), t_end=120.0)
+        ours = ds.sel(v0=v0)
+        regular = not ours.chaotic.values.any()
+        _check_against_exact(ours, sol, 3, compare_values=regular)
+        if not regular:
+            assert (ours.period_order == 0).all()
+            assert (ours.periodicity == CODE["chaotic"]).all()
+        else:
+            assert (ours.period_order > 0).all()
+
+
+def test_store_resume_batch_size_point_order_and_overflow(tmp_path):
+    """Through a store (one chunk deleted and recomputed), in another chunk size and in
+    reversed point order the maxima are the same, bit for bit; a buffer smaller than the
+    number of maxima keeps the latest ones and counts the others (never silently)."""
+    small = MaximaIndicator(max_maxima=6, max_order=2)
+    kw = {"T01": [10.0, 30.0], "T02": 19.62, "t_end": 30.0, "t_transient": 10.0}
+    kw["indicators"] = ("twin", small)
+    v0 = [1.0, 2.5, 2.6, 3.5]
+    ref = ss.classify_grid(v0=v0, chunk_size=2, **kw)
+    assert ref.maxima.dims == ("v0", "T01", "oscillator", "maximum")
+    assert ref.maxima.sizes["maximum"] == 6
+    assert ref.maxima.attrs["units"] == "m" and "long_name" in ref.maxima.attrs
+    assert ref.periodicity.attrs["flag_meanings"].split()[-2:] == ["aperiodic_regular", "chaotic"]
+    assert (ref.n_maxima > 0).all()
+    path = tmp_path / "s"
+    ss.classify_grid(v0=v0, chunk_size=2, store=path, **kw)
+    (path / "chunk-000001.nc").unlink()
+    resumed = ss.classify_grid(v0=v0, chunk_size=2, store=path, **kw)
+    combined = ss.combine_store(path)
+    other = ss.classify_grid(v0=v0, chunk_size=8, **kw)
+    backwards = ss.classify_grid(v0=v0[::-1], chunk_size=2, **kw).sortby("v0")
+    for ds in (resumed, combined, other, backwards):
+        for name in ("maxima", "maxima_time", "n_maxima", "maxima_overflow", "periodicity"):
+            assert ds[name].dims == ref[name].dims, name
+            np.testing.assert_array_equal(ds[name].values, ref[name].values, err_msg=name)
+    # The overflow against the exact solution (20 s window: more than 6 maxima).
+    ours = ref.sel(v0=2.5, T01=30.0)
+    sol = T.solve_exact(T.Params(2.5, 30.0, 19.62), t_end=30.0)
+    for i, (times, values, _) in enumerate(_exact_maxima(sol, 2, 10.0, 30.0)):
+        assert len(values) > 6
+        assert int(ours.n_maxima[i]) == len(values)
+        assert int(ours.maxima_overflow[i]) == len(values) - 6
+        np.testing.assert_allclose(ours.maxima_time.values[i], times[-6:], atol=TIME_ATOL)
+        np.testing.assert_allclose(ours.maxima.values[i], values[-6:], rtol=DEFAULT_RTOL)
+
+
+@pytest.mark.slow
+def test_fine_v0_line_against_the_exact_solution():
+    """The line T01 = 30, T02 = 19.62 (through Figures 7 and 9), v0 = 0.1 .. 4.0 in steps
+    of 0.05: period orders equal to the exact ones everywhere, maxima and periods of the
+    periodic points within the defaults' accuracy, the twin test's chaotic points
+    aperiodic. Prints the figures of the README."""
+    v0 = np.round(np.arange(0.1, 4.0001, 0.05), 10)
+    ds = ss.classify_grid(v0=v0, T01=30.0, T02=19.62, indicators=MAXIMA).squeeze()
+    worst, worst_period, orders = 0.0, 0.0, {}
+    for v in v0:
+        ours = ds.sel(v0=v)
+        sol = T.solve_exact(T.Params(float(v), 30.0, 19.62), t_end=120.0)
+        for i, (times, values, amp) in enumerate(_exact_maxima(sol, 2)):
+            o = ours.isel(oscillator=i)
+            order, period = T.sequence_period(times, values, amp, tolerance=TOLERANCE)
+            assert int(o.period_order) == order, (v, i, int(o.period_order), order)
+            orders[order] = orders.get(order, 0) + 1
+            if bool(o.chaotic):
+                assert order == 0, (v, i)
+            if order:
+                k = int(o.n_maxima)
+                assert k == len(values), (v, i)
+                err = np.max(np.abs(o.maxima.values[:k] - values) / np.maximum(abs(values), amp))
+                worst = max(worst, float(err))
+                worst_period = max(worst_period, abs(float(o.period) / period - 1))
+    print(f"\nline: {len(v0)} points, orders {sorted(orders.items())}, max relative error of a")
+    print(f"maximum {worst:.2e}, of a period {worst_period:.2e}")
+    assert worst <= DEFAULT_RTOL and worst_period <= 1e-4

@@ -86,9 +86,12 @@ class MaximaIndicator(AbstractMonitoringIndicator):
     when ``x_i`` has no maximum in the window (an equilibrium, or a mass that never
     turns back).
 
-    **Options:** ``max_maxima`` (static, default 64), ``max_order`` (static, default
-    16), ``cycles`` (static, default 2; ``(cycles + 1) * max_order <= max_maxima``),
-    ``tolerance`` (relative to ``A_i``, default ``1e-3``; traced).
+    **Options:** ``max_maxima`` (static, default 32: the section's busiest point
+    has 24 maxima in the 60 s window), ``max_order`` (static, default 10), ``cycles``
+    (static, default 2; ``(cycles + 1) * max_order <= max_maxima``), ``tolerance``
+    (relative to ``A_i``, default ``5e-3``: about five times the largest error of a
+    maximum at the default solver tolerances, 1.05e-3 A_i, measured against the exact
+    solution on the line T01 = 30, T02 = 19.62; traced).
 
     **Performance.** One decreasing root of a quadratic and a masked write into the
     buffer per step and oscillator: at most 10% more time on the paper's section
@@ -97,10 +100,10 @@ class MaximaIndicator(AbstractMonitoringIndicator):
 
     name: ClassVar[str] = "maxima"
     uses_twin: ClassVar[bool] = True
-    max_maxima: int = eqx.field(default=64, static=True)
-    max_order: int = eqx.field(default=16, static=True)
+    max_maxima: int = eqx.field(default=32, static=True)
+    max_order: int = eqx.field(default=10, static=True)
     cycles: int = eqx.field(default=2, static=True)
-    tolerance: Any = 1e-3
+    tolerance: Any = 5e-3
 
     def resolve(self, *, t_transient, t_end, dtype):
         owner = "MaximaIndicator"
