@@ -243,6 +243,8 @@ PUBLIC_NAMES = {
     "plot_classification",
     "plot_phase_portrait",
     "plot_time_series",
+    "plot_orbit_diagram",
+    "plot_periodicity_map",
 }
 
 

@@ -81,12 +81,14 @@ SCRIPT = textwrap.dedent(
     with jax.enable_x64(True):
         protocol = resolve_protocol(
             Protocol(t_end=kw["t_end"], t_transient=kw["t_transient"]), system, dt)
+        # With the maxima (a monitor in the nominal pass, a trailing buffer dimension).
         numerics = resolve_numerics(Numerics(), resolve_indicators(
-            "twin", t_transient=kw["t_transient"], t_end=kw["t_end"], dtype=dt))
+            ("twin", "maxima"), t_transient=kw["t_transient"], t_end=kw["t_end"], dtype=dt))
         size = chunk_size_for(grid.size, kw["chunk_size"], 2**30)
         context = (template_of(system), protocol, numerics)
         one = run_chunks(Sweep(CLASSIFY, context, size, dt, devices[:1]), grid.points)
         two = run_chunks(Sweep(CLASSIFY, context, size, dt), grid.points)
+    assert one["maxima"].shape[1:] == (2, 32) and (one["n_maxima"] > 0).all()
     for name in one:
         assert one[name].dtype == two[name].dtype, name
         assert np.array_equal(one[name], two[name], equal_nan=True), name

@@ -134,7 +134,8 @@ def plot_orbit_diagram(
     ax.set_ylabel(f"local maxima of x{osc} [{ds['maxima'].attrs.get('units', 'm')}]")
     if title is None:
         head = f"oscillator {osc}: orbit diagram"
-        fixed = param_text(ds, [n for n in ("v0", "T01", "T02") if n != x] + others)
+        names = [n for n in ("v0", "T01", "T02") if n != x]
+        fixed = param_text(sub, names + [d for d in others if d not in names])
         title = f"{head}\n{fixed}" if fixed else head
     ax.set_title(title, fontsize="medium")
     return PlotResult(fig, ax, {"regular": regular, "chaotic": chaotic_dots, "oscillator": osc})
