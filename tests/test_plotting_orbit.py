@@ -64,7 +64,7 @@ def make_orbits(v0=(1.0, 2.0, 2.5, 3.0), t01=(30.0,), n_osc=2, size=4) -> xr.Dat
 @pytest.mark.parametrize("osc", [1, 2])
 def test_orbit_diagram_dots_and_colours(osc):
     ds = make_orbits()
-    fig, ax, artists = plotting.plot_orbit_diagram(ds, "v0", osc)
+    _, ax, artists = plotting.plot_orbit_diagram(ds, "v0", osc)
     regular = artists["regular"].get_offsets()
     chaotic = artists["chaotic"].get_offsets()
     # Points 1 and 3 regular (1 and 3 maxima), point 2 chaotic (2), point 4 failed.
@@ -94,7 +94,7 @@ def test_orbit_diagram_without_twin_and_errors():
 
 def test_periodicity_map_2d_codes_and_legend():
     ds = make_orbits(t01=(10.0, 20.0, 30.0))
-    fig, ax, artists = plotting.plot_periodicity_map(ds, 2)
+    _, ax, artists = plotting.plot_periodicity_map(ds, 2)
     labels = [label for _, label, _ in artists["categories"]]
     # Only the categories present, periods in order, then chaotic and failed.
     assert labels == ["no maxima", "period 1", "period 3", "chaotic", "failed (status != 0)"]
@@ -109,7 +109,7 @@ def test_periodicity_map_2d_codes_and_legend():
 
 def test_periodicity_strips_for_a_line():
     ds = make_orbits(n_osc=3)
-    _, ax, artists = plotting.plot_periodicity_map(ds)
+    _, _, artists = plotting.plot_periodicity_map(ds)
     assert _mesh_codes(artists["mesh"]).shape == (3, 4)
     assert artists["oscillators"] == [1, 2, 3]
     _, _, one = plotting.plot_periodicity_map(ds, 2)
