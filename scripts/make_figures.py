@@ -6,14 +6,17 @@
   (Figures 4 and 6);
 - ``phase_portrait_fig7.png``, ``phase_portrait_fig9.png``: phase portraits at the paper's
   chaotic point of Figure 7 (``v0 = 1, T01 = 30, T02 = 19.62``) and regular point of Figure 9
-  (``v0 = 2.5``, same ``T01``, ``T02``).
+  (``v0 = 2.5``, same ``T01``, ``T02``);
+- ``orbit_diagram_T01_30.png``: the orbit diagram (local maxima of ``x_1``, ``x_2`` in the
+  window) over ``v0 = 0.1 .. 4.0`` step 0.01 at ``T01 = 30``, ``T02 = 19.62`` (the line
+  through Figures 7 and 9), chaotic points by the twin test in orange (``--quick``: step 0.1).
 
 By default the sections use the paper's grid (``ss.paper_axis``: ``v0 = 0.1 .. 4.0`` step 0.1
 x ``T0 = 0 .. 50`` step 1, 2040 points each; a minute or a few per section on a laptop CPU);
 ``--quick`` uses a coarse grid (``v0`` step 0.5, ``T0`` step 10) for a fast check. Each
 figure's title says which grid it shows. Run from anywhere::
 
-    python scripts/make_figures.py [--quick] [--output DIR] [--dpi 80]
+    python scripts/make_figures.py [--quick] [--output DIR] [--dpi 80] [--only orbit]
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import stickslip_jax as ss
-from stickslip_jax.plotting import plot_classification, plot_phase_portrait
+from stickslip_jax.plotting import plot_classification, plot_orbit_diagram, plot_phase_portrait
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_OUTPUT = REPO / "docs" / "figures"
@@ -69,6 +72,30 @@ def save(fig, path: Path, dpi: int) -> Path:
     return path
 
 
+def orbit_figure(args) -> Path:
+    """The orbit diagram over ``v0`` at ``T01 = 30``, ``T02 = 19.62``, both oscillators."""
+    step = 0.1 if args.quick else 0.01
+    line_v0 = np.round(np.arange(0.1, 4.0001, step), 10)
+    start = time.perf_counter()
+    ds = ss.classify_grid(
+        v0=line_v0, T01=30.0, T02=19.62, indicators=("twin", "maxima"), progress=True
+    )
+    print(f"orbit line: {line_v0.size} points in {time.perf_counter() - start:.0f} s")
+    fig, axes = plt.subplots(2, 1, figsize=(8.0, 6.4), sharex=True)
+    for osc, ax in zip((1, 2), axes, strict=True):
+        plot_orbit_diagram(ds, "v0", osc, ax=ax, markersize=1.2, title="")
+        ax.set_title(f"oscillator {osc}", fontsize="medium")
+    axes[0].set_xlabel("")
+    fig.suptitle(
+        "Orbit diagram at T01 = 30, T02 = 19.62 N (through the paper's Figures 7, 9):\n"
+        f"maxima of x_i in t = 60..120 s, v0 step {step:g} m/s ({line_v0.size} points); "
+        "orange: chaotic (twin test)",
+        fontsize="medium",
+    )
+    fig.tight_layout()
+    return save(fig, args.output / "orbit_diagram_T01_30.png", args.dpi)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
@@ -76,8 +103,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT, help="output directory")
     parser.add_argument("--dpi", type=int, default=80, help="resolution of the PNGs")
+    parser.add_argument(
+        "--only",
+        choices=("sections", "portraits", "orbit"),
+        action="append",
+        help="make only these figures (repeatable; default all)",
+    )
     args = parser.parse_args(argv)
     args.output.mkdir(parents=True, exist_ok=True)
+    only = set(args.only or ("sections", "portraits", "orbit"))
 
     v0, t0 = axes_for(args.quick)
     written = []
@@ -85,6 +119,8 @@ def main(argv: list[str] | None = None) -> int:
         ("T02", ss.PAPER_SECTION_T02, "T01", "3 and 5"),
         ("T01", ss.PAPER_SECTION_T01, "T02", "4 and 6"),
     )
+    if "sections" not in only:
+        sections = ()
     for fixed, value, swept, figures in sections:
         start = time.perf_counter()
         ds = ss.classify_grid(v0=v0, **{swept: t0, fixed: value}, progress=True)
@@ -103,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
             save(res.fig, args.output / f"classification_{fixed}_{value:g}.png", args.dpi)
         )
 
-    for stem, figure, (pv0, t01, t02) in PORTRAITS:
+    for stem, figure, (pv0, t01, t02) in PORTRAITS if "portraits" in only else ():
         point = ss.classify_grid(v0=pv0, T01=t01, T02=t02)
         ours = "; ".join(
             f"osc. {osc}: {'chaotic' if int(point.chaotic.sel(oscillator=osc)) else 'regular'}, "
@@ -116,6 +152,9 @@ def main(argv: list[str] | None = None) -> int:
             f"The paper's {figure} point, t = 60..120 s; classify_grid: {ours}", fontsize="medium"
         )
         written.append(save(res.fig, args.output / f"{stem}.png", args.dpi))
+
+    if "orbit" in only:
+        written.append(orbit_figure(args))
 
     print(f"{len(written)} figures in {args.output}")
     return 0

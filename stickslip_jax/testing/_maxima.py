@@ -55,13 +55,13 @@ def sequence_period(
 ) -> tuple[int, float]:
     """``(order, period)`` of a sequence of maxima: the smallest ``p`` whose shifted
     sequence stays within ``tolerance * scale`` of itself, seen over at least
-    ``cycles + 1`` periods, and the mean return time of ``p`` maxima; ``(0, nan)``
-    when none."""
+    ``cycles + 1`` periods, and its return time over the most whole periods it holds,
+    ``(t_last - t_{last - j p}) / j``; ``(0, nan)`` when none."""
     m = len(values)
     for p in range(1, max_order + 1):
         if m < (cycles + 1) * p:
             break
         if all(abs(values[k + p] - values[k]) <= tolerance * scale for k in range(m - p)):
-            periods = [times[k + p] - times[k] for k in range(m - p)]
-            return p, float(np.mean(periods))
+            whole = (m - 1) // p  # whole periods from the same phase to the last maximum
+            return p, float((times[m - 1] - times[m - 1 - whole * p]) / whole)
     return 0, math.nan
