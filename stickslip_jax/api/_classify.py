@@ -130,8 +130,12 @@ def classify_grid(
       (:class:`~stickslip_jax.LyapunovExponent`, ``lyapunov`` [s-1] and its own
       ``lyapunov_status``), ``"orbit"`` (:class:`~stickslip_jax.OrbitTest`,
       ``orbit_divergence``, ``orbit_chaotic``, ``orbit_phase_shift``), ``"zero_one"``
-      (:class:`~stickslip_jax.ZeroOneTest`, ``zero_one`` and ``zero_one_status``); a
-      user's :class:`~stickslip_jax.AbstractIndicator` subclass is used as it is.
+      (:class:`~stickslip_jax.ZeroOneTest`, ``zero_one`` and ``zero_one_status``),
+      ``"maxima"`` (:class:`~stickslip_jax.MaximaIndicator`: the local maxima of ``x_i``
+      in the window, ``maxima`` and ``maxima_time`` with a trailing ``maximum``
+      dimension, ``n_maxima``, ``maxima_overflow``, ``period_order``, ``period``,
+      ``periodicity``); a user's :class:`~stickslip_jax.AbstractIndicator` subclass is
+      used as it is.
       Without ``"twin"``, ``divergence``, ``chaotic`` and ``hyperchaotic`` are left out.
     - ``progress``: print points done, rate and ETA to stderr.
     - ``store``: a directory the finished chunks are streamed to (one netCDF file per
