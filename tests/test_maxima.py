@@ -9,12 +9,17 @@ import pytest
 
 import stickslip_jax as ss
 from stickslip_jax import models, testing as T
-from stickslip_jax.indicators import MaximaIndicator, Variable, periodicity_meanings
+from stickslip_jax.indicators import (
+    DEFAULT_MAXIMA_TOLERANCE,
+    MaximaIndicator,
+    Variable,
+    periodicity_meanings,
+)
 from stickslip_jax.monitors import chronological, step_maximum
 
 MAXIMA = ("twin", "maxima")
 MAX_ORDER = MaximaIndicator().max_order
-TOLERANCE = MaximaIndicator().tolerance
+TOLERANCE = DEFAULT_MAXIMA_TOLERANCE["float64"]
 CODE = {m: k for k, m in enumerate(periodicity_meanings(MAX_ORDER))}
 #: Maxima of the smoothed solve against the exact ones, relative to the value (or to
 #: A_i): at the default solver tolerances (rtol = atol = 1e-8; measured at most 2.1e-4,

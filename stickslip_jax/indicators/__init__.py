@@ -12,6 +12,7 @@ from ._base import (
 from ._benettin import lyapunov_exponent as lyapunov_exponent
 from ._lyapunov import LyapunovExponent as LyapunovExponent
 from ._maxima import (
+    DEFAULT_MAXIMA_TOLERANCE as DEFAULT_MAXIMA_TOLERANCE,
     MaximaIndicator as MaximaIndicator,
     periodicity_meanings as periodicity_meanings,
     repeat_order as repeat_order,

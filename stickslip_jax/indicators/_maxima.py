@@ -20,7 +20,13 @@ from ..monitors import MaximaMonitor, chronological
 from ._base import AbstractMonitoringIndicator, Variable, flags, integer, number
 from ._twin import twin_verdict
 
-__all__ = ["MaximaIndicator", "periodicity_meanings", "repeat_order"]
+__all__ = ["DEFAULT_MAXIMA_TOLERANCE", "MaximaIndicator", "periodicity_meanings", "repeat_order"]
+
+#: Default ``tolerance`` of the period test (relative to ``A_i``) per dtype: about five
+#: times the largest error of a maximum at the dtype's default solver tolerances against
+#: the exact solution (float64: 1.05e-3 A_i on the line T01 = 30, T02 = 19.62; float32:
+#: 9.6e-3 A_i at v0 = 2.6 there).
+DEFAULT_MAXIMA_TOLERANCE: dict[str, float] = {"float64": 5e-3, "float32": 5e-2}
 
 
 def periodicity_meanings(max_order: int) -> tuple[str, ...]:
@@ -89,9 +95,11 @@ class MaximaIndicator(AbstractMonitoringIndicator):
     **Options:** ``max_maxima`` (static, default 32: the section's busiest point
     has 24 maxima in the 60 s window), ``max_order`` (static, default 10), ``cycles``
     (static, default 2; ``(cycles + 1) * max_order <= max_maxima``), ``tolerance``
-    (relative to ``A_i``, default ``5e-3``: about five times the largest error of a
-    maximum at the default solver tolerances, 1.05e-3 A_i, measured against the exact
-    solution on the line T01 = 30, T02 = 19.62; traced).
+    (relative to ``A_i``; default ``DEFAULT_MAXIMA_TOLERANCE``: ``5e-3`` in float64, ``5e-2`` in
+    float32, about five times the largest error of a maximum at the default solver
+    tolerances against the exact solution; traced). In float32 a period doubling whose
+    maxima differ by less than 5 % of ``A_i`` reads as period 1: use float64 for
+    periodicity near bifurcations.
 
     **Performance.** One decreasing root of a quadratic and a masked write into the
     buffer per step and oscillator: at most 10% more time on the paper's section
@@ -103,7 +111,7 @@ class MaximaIndicator(AbstractMonitoringIndicator):
     max_maxima: int = eqx.field(default=32, static=True)
     max_order: int = eqx.field(default=10, static=True)
     cycles: int = eqx.field(default=2, static=True)
-    tolerance: Any = 5e-3
+    tolerance: Any = None
 
     def resolve(self, *, t_transient, t_end, dtype):
         owner = "MaximaIndicator"
@@ -117,12 +125,14 @@ class MaximaIndicator(AbstractMonitoringIndicator):
             )
         if order > 100:
             raise ValueError(f"{owner}: `max_order` must be at most 100, got {order}.")
-        tol = number(owner, "tolerance", self.tolerance)
+        dt = np.dtype(dtype)
+        tol = DEFAULT_MAXIMA_TOLERANCE[dt.name] if self.tolerance is None else self.tolerance
+        tol = number(owner, "tolerance", tol)
         return MaximaIndicator(
             max_maxima=size,
             max_order=order,
             cycles=cycles,
-            tolerance=jnp.asarray(tol, np.dtype(dtype)),
+            tolerance=jnp.asarray(tol, dt),
         )
 
     def config(self):

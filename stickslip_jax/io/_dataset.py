@@ -156,7 +156,7 @@ def build_dataset(
             continue
         arr = np.asarray(outputs[var.name])
         data_vars[var.name] = xr.Variable(
-            (*dims, *var.trailing_dims()), arr.reshape(*shape, *var.trailing_shape(n)), var.attrs
+            (*dims, *var.trailing_dims()), arr.reshape((*shape, *var.trailing_shape(n))), var.attrs
         )
     return xr.Dataset(
         data_vars,
