@@ -4,6 +4,9 @@ References are analytic (a cubic's maximum, the Coulomb stick-slip cycle) or the
 event-driven solution of ``stickslip_jax.testing`` (its located ``v_i = 0`` instants),
 never the code under test."""
 
+from typing import ClassVar
+
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -16,6 +19,7 @@ from stickslip_jax.indicators import (
     periodicity_meanings,
 )
 from stickslip_jax.monitors import chronological, step_maximum
+from stickslip_jax.numerics import AbstractMonitor
 
 MAXIMA = ("twin", "maxima")
 MAX_ORDER = MaximaIndicator().max_order
@@ -321,3 +325,54 @@ def test_fine_v0_line_against_the_exact_solution():
     print(f"twin-chaotic oscillator-points {int(chaotic.sum())}, of which aperiodic ")
     print(f"{int((chaotic & (ds.period_order.values == 0)).sum())}")
     assert worst <= DEFAULT_RTOL and worst_period <= 1e-4
+
+
+class _CountSteps(AbstractMonitor):
+    def init(self, t0, y0, args):
+        return {"steps": jnp.zeros((), jnp.int32)}
+
+    def update(self, acc, t0, t1, y0, y1_raw, y1, args):
+        return {"steps": acc["steps"] + (t0 >= args.t_window).astype(jnp.int32)}
+
+    def adjust_state(self, acc, t0, t1, y1, args):
+        return acc, y1
+
+
+class _StepsInWindow(ss.AbstractMonitoringIndicator):
+    """A user's monitoring indicator: the accepted nominal steps inside the window."""
+
+    name: ClassVar[str] = "steps_in_window"
+    uses_twin: ClassVar[bool] = False
+
+    def resolve(self, *, t_transient, t_end, dtype):
+        return self
+
+    def config(self):
+        return {}
+
+    def variables(self):
+        attrs = {"long_name": "accepted nominal steps in the window", "units": "1"}
+        return (Variable("steps_in_window", attrs, per_oscillator=False, kind="count"),)
+
+    def twin_times(self, protocol):
+        return None
+
+    def nominal_monitor(self):
+        return _CountSteps()
+
+    def compute(self, point):
+        return {"steps_in_window": point.monitors[self.name]["steps"]}
+
+
+def test_a_users_monitoring_indicator():
+    """The hook is general: a user's indicator folds its own monitor into the nominal
+    solve and reads its accumulator; the other variables are unchanged, bit for bit."""
+    kw = {"v0": np.array([1.0, 2.5]), "T01": 30.0, "T02": 19.62, "t_end": 20.0}
+    kw["t_transient"] = 10.0
+    ds = ss.classify_grid(indicators=("twin", _StepsInWindow()), **kw)
+    plain = ss.classify_grid(**kw)
+    steps = ds.steps_in_window.values
+    assert ds.steps_in_window.dtype == np.int32
+    assert np.all(steps > 0) and np.all(steps < ds.n_steps.values)
+    for name in plain.data_vars:
+        np.testing.assert_array_equal(ds[name].values, plain[name].values, err_msg=name)
