@@ -13,6 +13,7 @@ from collections.abc import Iterable
 from ._base import AbstractIndicator, Variable
 from ._ensemble import EnsembleTest
 from ._lyapunov import LyapunovExponent
+from ._maxima import MaximaIndicator
 from ._orbit import OrbitTest
 from ._twin import TwinTest
 from ._zero_one import ZeroOneTest
@@ -30,6 +31,7 @@ _BUILTIN: dict[str, type[AbstractIndicator]] = {
     "orbit": OrbitTest,
     "zero_one": ZeroOneTest,
     "ensemble": EnsembleTest,
+    "maxima": MaximaIndicator,
 }
 
 #: Names of the built-in indicators, in the order they are computed and listed.
