@@ -269,3 +269,17 @@ def test_zarr_store_of_a_single_point(tmp_path):
     with xr.open_zarr(path) as lazy:
         same(lazy.load(), ref)
     assert ss.store_status(path).done == (0,)
+
+
+def test_zarr_store_with_trailing_dimensions_and_an_ensemble(tmp_path):
+    # Variables with an extra trailing dimension (the maxima buffer) and the twin
+    # ensemble's categories go through the Zarr store as through memory, on another
+    # system too.
+    indicators = ("twin", ss.MaximaIndicator(max_maxima=9, max_order=3), ss.EnsembleTest(n_twins=2))
+    kw = {"v0": [0.6, 1.0, 1.4], "t_end": 20.0, "t_transient": 10.0, "chunk_size": 2}
+    system = ss.models.SingleMassBelt()
+    want = ss.classify_grid(system, **kw, indicators=indicators)
+    got = ss.classify_grid(system, **kw, indicators=indicators, store=tmp_path / "s.zarr")
+    assert want["maxima"].dims[-1] == "maximum" and want.sizes["maximum"] == 9
+    same(want, got)
+    same(want, xr.open_zarr(tmp_path / "s.zarr").load())
