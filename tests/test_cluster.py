@@ -1,6 +1,8 @@
 """The Dask engine on a two-worker ``LocalCluster`` (two JAX processes): the same
 Dataset as the local run, bit for bit, also when a worker is killed (SIGKILL) in the
-middle of the sweep. Slow (each worker compiles the sweep: about a minute on 2 cores)."""
+middle of the sweep. In the default run (about 20 s here: each worker compiles the sweep,
+or finds it in the persistent compilation cache). The workers have two XLA CPU devices
+each where the machine has two cores (the package's default: one per core)."""
 
 import os
 import signal
@@ -15,7 +17,6 @@ import stickslip_jax as ss
 distributed = pytest.importorskip("distributed")
 pytest.importorskip("zarr")
 
-pytestmark = pytest.mark.slow
 
 KW = {
     "v0": [1.0, 2.5, 3.0, 3.5],

@@ -17,6 +17,7 @@ is needed."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import queue
 import threading
@@ -85,8 +86,11 @@ class BatchRunner:
         # threads calling a new function at once could both trace it. A no-op when
         # cached (section, 2 CPU devices: compile 7.5 s this way, 8.2 s without,
         # 9.8 s with jax.eval_shape, which traces the Python-number leaves as arrays).
+        # An equinox jit wrapper unpickled in another process (a Dask worker) cannot
+        # lower (its ``jax.jit`` object lost its function): then the workers trace.
         if hasattr(self.fn, "lower"):
-            self.fn.lower(jax.device_put(batches[0], self.devices[0]), *context)
+            with contextlib.suppress(AttributeError):
+                self.fn.lower(jax.device_put(batches[0], self.devices[0]), *context)
         todo: queue.SimpleQueue = queue.SimpleQueue()
         for i, b in enumerate(batches):
             todo.put((i, b))
