@@ -144,7 +144,7 @@ def test_chain_lyapunov_against_the_exact_flow():
     ds = ss.classify_grid(
         _chain(3), v0=np.array([0.2]), indicators=(ss.LyapunovExponent(time=1060.0),)
     )
-    np.testing.assert_allclose(float(ds.lyapunov), expected, rtol=0.2)
+    np.testing.assert_allclose(float(ds.lyapunov.squeeze()), expected, rtol=0.2)
 
 
 def test_other_laws_and_forcing_run_everywhere(tmp_path):
