@@ -113,6 +113,7 @@ def test_dataset_contract(grid):
     assert grid.attrs["ensemble_p_regular"] == 0.1
 
 
+@pytest.mark.slow  # 17 s; the two-device invariance is in tests/test_sharding.py
 def test_same_seed_same_dataset_in_any_order_and_batch(grid):
     """Bit for bit: the point order and the batch do not change a point's ensemble."""
     flipped = _classify(v0=GRID["v0"][::-1], T01=GRID["T01"][::-1], T02=19.62)
