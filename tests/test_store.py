@@ -473,3 +473,28 @@ def test_progress_rate_excludes_compilation():
     bar.finish("done")
     lines = log.getvalue().splitlines()
     assert len(lines) == n_lines + 2 and "20/1000" in lines[-2], lines
+
+
+def test_progress_counts_parallel_compilations_once():
+    """Two devices compile at the same time in two threads: 0.4 s each within 0.5 s of
+    wall time is 0.4 s of compilation, not 0.8 s (which would leave no time at all and a
+    rate without bound)."""
+    import threading
+
+    import jax.monitoring
+
+    bar = Progress(1000, stream=io.StringIO(), log_interval=0.0)
+    bar(10)  # the first chunk: the clock starts here
+    time.sleep(0.5)
+
+    def compile_on_a_device():
+        jax.monitoring.record_event_duration_secs("/jax/core/compile/backend_compile_duration", 0.4)
+
+    threads = [threading.Thread(target=compile_on_a_device) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    bar(10)
+    assert 25.0 < bar.rate < 1000.0  # 10 points in about 0.1 s
+    bar.finish("done")

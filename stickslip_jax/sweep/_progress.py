@@ -29,27 +29,36 @@ _COMPILE_EVENTS = (
     "/jax/core/compile/jaxpr_to_mlir_module_duration",
     "/jax/core/compile/backend_compile_duration",
 )
-_compile_total = [0.0]
+_compile_by_thread: dict[int, float] = {}
 _listening = [False]
 _lock = threading.Lock()
 
 
 def _on_duration(event: str, duration: float, **_) -> None:
     if event in _COMPILE_EVENTS:
+        ident = threading.get_ident()
         with _lock:
-            _compile_total[0] += float(duration)
+            _compile_by_thread[ident] = _compile_by_thread.get(ident, 0.0) + float(duration)
 
 
 def compile_seconds() -> float:
-    """Seconds JAX has spent tracing, lowering and compiling in this process since the
-    first call of this function (a listener on JAX's monitoring events)."""
+    """Wall-clock seconds JAX has spent tracing, lowering and compiling in this process
+    since the first call of this function (a listener on JAX's monitoring events).
+
+    The device queue traces in the calling thread and compiles one executable per device
+    in its worker threads at the same time, so the estimate is the calling (main)
+    thread's total plus the largest total of any other thread, not the sum (which would
+    count parallel compilations several times and make the rate too high).
+    """
     with _lock:
         if not _listening[0]:
             import jax.monitoring
 
             jax.monitoring.register_event_duration_secs_listener(_on_duration)
             _listening[0] = True
-        return _compile_total[0]
+        main = threading.main_thread().ident
+        others = [v for k, v in _compile_by_thread.items() if k != main]
+        return _compile_by_thread.get(main, 0.0) + max(others, default=0.0)
 
 
 class _LogLines:
