@@ -484,17 +484,23 @@ def test_progress_counts_parallel_compilations_once():
     import jax.monitoring
 
     bar = Progress(1000, stream=io.StringIO(), log_interval=0.0)
-    bar(10)  # the first chunk: the clock starts here
-    time.sleep(0.5)
+    try:
+        bar(10)  # the first chunk: the clock starts here
+        time.sleep(0.5)
+        together = threading.Barrier(2)
 
-    def compile_on_a_device():
-        jax.monitoring.record_event_duration_secs("/jax/core/compile/backend_compile_duration", 0.4)
+        def compile_on_a_device():
+            together.wait()
+            jax.monitoring.record_event_duration_secs(
+                "/jax/core/compile/backend_compile_duration", 0.4
+            )
 
-    threads = [threading.Thread(target=compile_on_a_device) for _ in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    bar(10)
-    assert 25.0 < bar.rate < 1000.0  # 10 points in about 0.1 s
-    bar.finish("done")
+        threads = [threading.Thread(target=compile_on_a_device) for _ in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        bar(10)
+        assert 25.0 < bar.rate < 1000.0  # 10 points in about 0.1 s
+    finally:
+        bar.finish("done")  # an open bar would shift the next test's bars

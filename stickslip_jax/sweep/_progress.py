@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 from collections.abc import Mapping
 from typing import TextIO
 
@@ -29,16 +30,25 @@ _COMPILE_EVENTS = (
     "/jax/core/compile/jaxpr_to_mlir_module_duration",
     "/jax/core/compile/backend_compile_duration",
 )
-_compile_by_thread: dict[int, float] = {}
+_compile_intervals: list[list[float]] = []  # disjoint [start, end], sorted
 _listening = [False]
 _lock = threading.Lock()
 
 
 def _on_duration(event: str, duration: float, **_) -> None:
     if event in _COMPILE_EVENTS:
-        ident = threading.get_ident()
+        end = time.perf_counter()
+        lo, hi = end - float(duration), end
         with _lock:
-            _compile_by_thread[ident] = _compile_by_thread.get(ident, 0.0) + float(duration)
+            keep = []
+            for a, b in _compile_intervals:
+                if b < lo or a > hi:
+                    keep.append([a, b])
+                else:  # overlapping: merge
+                    lo, hi = min(lo, a), max(hi, b)
+            keep.append([lo, hi])
+            keep.sort()
+            _compile_intervals[:] = keep
 
 
 def compile_seconds() -> float:
@@ -46,9 +56,10 @@ def compile_seconds() -> float:
     since the first call of this function (a listener on JAX's monitoring events).
 
     The device queue traces in the calling thread and compiles one executable per device
-    in its worker threads at the same time, so the estimate is the calling (main)
-    thread's total plus the largest total of any other thread, not the sum (which would
-    count parallel compilations several times and make the rate too high).
+    in its worker threads at the same time, so each event is taken as the interval of
+    wall time it ended, and the result is the length of their union: compilations that
+    run in parallel count once (a sum would count them once per device and make the
+    rate too high).
     """
     with _lock:
         if not _listening[0]:
@@ -56,9 +67,7 @@ def compile_seconds() -> float:
 
             jax.monitoring.register_event_duration_secs_listener(_on_duration)
             _listening[0] = True
-        main = threading.main_thread().ident
-        others = [v for k, v in _compile_by_thread.items() if k != main]
-        return _compile_by_thread.get(main, 0.0) + max(others, default=0.0)
+        return sum(b - a for a, b in _compile_intervals)
 
 
 class _LogLines:
