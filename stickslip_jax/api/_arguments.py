@@ -35,12 +35,17 @@ __all__ = [
 class Execution(eqx.Module):
     """How a sweep is run (never what it computes).
 
-    - ``chunk_size``: points per vmapped batch (default: as many as fit
-      ``memory_budget`` per device, at most 128 on a CPU, at most an equal share of the
-      points per device).
+    - ``chunk_size``: points per vmapped batch (the lanes of a queue of solves) and the
+      chunks of a store (default: as many as fit ``memory_budget`` per device, at
+      most 128 on a CPU, at most an equal share of the points per device).
     - ``memory_budget = 2**30``: bytes per device for the default chunk size.
     - ``process_index``, ``process_count``, ``wait``: split a sweep between processes
       sharing a ``store`` (see :func:`~stickslip_jax.classify_grid`).
+    - ``queue = False``: *experimental*; run each pass of ``classify_grid`` as a queue
+      of solves per device (a lane takes the next point as soon as its solve is done,
+      instead of waiting for the slowest point of its chunk): the same results bit for
+      bit, 0.71x the time of the section. Not the default: test runs that compiled it
+      crashed inside XLA (benchmarks/RESULTS.md, section R).
     """
 
     chunk_size: int | None = None
@@ -48,6 +53,7 @@ class Execution(eqx.Module):
     process_index: int | None = None
     process_count: int | None = None
     wait: float | None = None
+    queue: bool = False
 
     def __check_init__(self):
         cs = self.chunk_size
@@ -58,6 +64,8 @@ class Execution(eqx.Module):
         mb = self.memory_budget
         if not (isinstance(mb, int | float) and math.isfinite(mb) and mb > 0):
             raise ValueError(f"`memory_budget` must be a positive number of bytes, got {mb!r}.")
+        if not isinstance(self.queue, bool):
+            raise ValueError(f"`queue` must be True or False, got {self.queue!r}.")
         w = self.wait
         if w is not None and not (
             isinstance(w, int | float) and not isinstance(w, bool) and w >= 0
@@ -84,7 +92,14 @@ _OPTION_KEYS: dict[str, tuple[str, ...]] = {
         "escape_radius",
         "dtype",
     ),
-    "execution": ("chunk_size", "memory_budget", "process_index", "process_count", "wait"),
+    "execution": (
+        "chunk_size",
+        "memory_budget",
+        "process_index",
+        "process_count",
+        "wait",
+        "queue",
+    ),
 }
 _CLASSES = {"protocol": Protocol, "numerics": Numerics, "execution": Execution}
 

@@ -12,10 +12,10 @@ from ..models import AbstractBeltSystem
 from ..numerics import Numerics, Protocol, protocol_config, resolve_numerics, resolve_protocol
 from ..sweep import (
     BYTES_PER_POINT,
-    CLASSIFY,
     Progress,
     Sweep,
     chunk_size_for,
+    classify_batch,
     make_grid,
     run_chunks,
     template_of,
@@ -157,7 +157,9 @@ def classify_grid(
 
     The chunks are shared between all local JAX devices, each running whole on the
     first free one; a point's result does not depend on its chunk, the order or the
-    devices (bit for bit, up to 256 points per chunk on a CPU).
+    devices (bit for bit, up to 256 points per chunk on a CPU). With ``queue=True``
+    (experimental, see :class:`~stickslip_jax.Execution`) each pass is a queue of
+    solves per device instead, with the same results.
 
     **Returns** an ``xarray.Dataset`` with dims named after the swept parameters and
     ``oscillator = 1..n``: per point and oscillator ``amplitude`` [m],
@@ -216,7 +218,13 @@ def classify_grid(
         rnum = resolve_numerics(num, resolved)
         per_point = int(BYTES_PER_POINT * max(1.0, system.n / 2))
         size = chunk_size_for(grid.size, exe.chunk_size, exe.memory_budget, per_point)
-        sweep = Sweep(CLASSIFY, (template_of(system), rprot, rnum), size, dt)
+        sweep = Sweep(
+            classify_batch(rprot, rnum, queue=exe.queue),
+            (template_of(system), rprot, rnum),
+            size,
+            dt,
+            n_points=grid.size,
+        )
         bar = Progress(grid.size, enabled=progress, label="classify_grid")
         variables = [*CORE_VARIABLES, *(v for ind in resolved for v in ind.variables())]
         config = {

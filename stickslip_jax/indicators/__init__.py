@@ -36,8 +36,15 @@ from ._point import (
     STICK_CLASS_MEANINGS as STICK_CLASS_MEANINGS,
     classify_point as classify_point,
     make_args as make_args,
+    nominal_monitor as nominal_monitor,
+    nominal_outputs as nominal_outputs,
     nominal_pass as nominal_pass,
+    nominal_start as nominal_start,
+    twin_outputs as twin_outputs,
     twin_pass as twin_pass,
+    twin_start as twin_start,
+    twin_times as twin_times,
+    uses_twin as uses_twin,
 )
 from ._registry import (
     INDICATOR_NAMES as INDICATOR_NAMES,

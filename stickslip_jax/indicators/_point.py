@@ -24,7 +24,14 @@ from jaxtyping import Array
 
 from ..models import AbstractBeltSystem
 from ..monitors import DivergenceMonitor, MonitorTuple, WindowMonitor, close_stick_statistics
-from ..numerics import STATUS_MEANINGS, Args, ResolvedNumerics, ResolvedProtocol, solve_copies
+from ..numerics import (
+    STATUS_MEANINGS,
+    Args,
+    ResolvedNumerics,
+    ResolvedProtocol,
+    SolveOutput,
+    solve_copies,
+)
 from ._base import AbstractMonitoringIndicator, PointContext, Variable, flags
 
 __all__ = [
@@ -34,8 +41,15 @@ __all__ = [
     "STICK_CLASS_MEANINGS",
     "classify_point",
     "make_args",
+    "nominal_monitor",
+    "nominal_outputs",
     "nominal_pass",
+    "nominal_start",
+    "twin_outputs",
     "twin_pass",
+    "twin_start",
+    "twin_times",
+    "uses_twin",
 ]
 
 #: Stick classes (paper, Figures 5-6), values 0..4.
@@ -143,27 +157,33 @@ def _solve(q0, args, numerics: ResolvedNumerics, monitor, ts=None):
     )
 
 
-def nominal_pass(
-    system: AbstractBeltSystem, protocol: ResolvedProtocol, numerics: ResolvedNumerics
-) -> dict[str, Array]:
-    """Pass 1 of :func:`classify_point`: the nominal solve and its reductions.
-
-    Returns per oscillator (shape ``(n,)``) ``amplitude`` [m] (not yet masked by the
-    status), ``stick_longest`` [s], ``stick_count`` and ``stick_total`` [s] (inside the
-    analysis window); per point ``status`` and ``n_steps`` (accepted steps). The twin
-    solve's initial shift needs ``amplitude``, so a sweep runs this pass over its points
-    first; ``n_steps`` then orders the points of :func:`twin_pass`. The monitor of
-    each :class:`~stickslip_jax.indicators.AbstractMonitoringIndicator` runs in the same
-    solve; its final accumulator's entries are returned as
-    ``f"{MONITOR_PREFIX}{name}.{key}"``.
-    """
-    args = make_args(system, protocol, numerics)
+def nominal_monitor(numerics: ResolvedNumerics):
+    """The monitor of the nominal solve: the window reductions (extrema, stick
+    intervals), with the nominal monitor of every
+    :class:`~stickslip_jax.indicators.AbstractMonitoringIndicator` beside them."""
     extra = _monitoring(numerics)
     if extra:
-        monitor = MonitorTuple((WindowMonitor(), *(i.nominal_monitor() for i in extra)))
-    else:
-        monitor = WindowMonitor()  # the default path, unchanged
-    nominal = _solve(protocol.y0[None], args, numerics, monitor)
+        return MonitorTuple((WindowMonitor(), *(i.nominal_monitor() for i in extra)))
+    return WindowMonitor()  # the default path, unchanged
+
+
+def nominal_start(
+    system: AbstractBeltSystem, protocol: ResolvedProtocol, numerics: ResolvedNumerics
+) -> tuple[Array, Args]:
+    """``(q0, args)`` of the nominal solve: one copy from ``protocol.y0``."""
+    return protocol.y0[None], make_args(system, protocol, numerics)
+
+
+def nominal_outputs(
+    system: AbstractBeltSystem,
+    protocol: ResolvedProtocol,
+    numerics: ResolvedNumerics,
+    nominal: SolveOutput,
+) -> dict[str, Array]:
+    """The outputs of :func:`nominal_pass` from its solve (:func:`nominal_start`,
+    :func:`nominal_monitor`)."""
+    args = make_args(system, protocol, numerics)
+    extra = _monitoring(numerics)
     acc = nominal.acc[0] if extra else nominal.acc
     sticks = close_stick_statistics(acc, nominal.y, args)
     out = {
@@ -184,6 +204,27 @@ def nominal_pass(
     return out
 
 
+def nominal_pass(
+    system: AbstractBeltSystem, protocol: ResolvedProtocol, numerics: ResolvedNumerics
+) -> dict[str, Array]:
+    """Pass 1 of :func:`classify_point`: the nominal solve and its reductions.
+
+    Returns per oscillator (shape ``(n,)``) ``amplitude`` [m] (not yet masked by the
+    status), ``stick_longest`` [s], ``stick_count`` and ``stick_total`` [s] (inside the
+    analysis window); per point ``status`` and ``n_steps`` (accepted steps). The twin
+    solve's initial shift needs ``amplitude``, so a sweep runs this pass over its points
+    first; ``n_steps`` then orders the points of :func:`twin_pass`. The monitor of
+    each :class:`~stickslip_jax.indicators.AbstractMonitoringIndicator` runs in the same
+    solve; its final accumulator's entries are returned as
+    ``f"{MONITOR_PREFIX}{name}.{key}"``. A sweep may run the solve itself (a queue of
+    solves, ``sweep``): :func:`nominal_start`, :func:`nominal_monitor` and
+    :func:`nominal_outputs` are its three parts.
+    """
+    q0, args = nominal_start(system, protocol, numerics)
+    nominal = _solve(q0, args, numerics, nominal_monitor(numerics))
+    return nominal_outputs(system, protocol, numerics, nominal)
+
+
 def twin_shift(protocol: ResolvedProtocol, amplitude: Array) -> Array:
     """The twin's initial offset, ``(2 n,)``: ``perturbation * A_i`` on the chosen
     components of oscillator ``i`` (``protocol.twin_shift``), 0 elsewhere."""
@@ -192,6 +233,34 @@ def twin_shift(protocol: ResolvedProtocol, amplitude: Array) -> Array:
     scale = protocol.perturbation * amplitude[np.where(chosen, index, 0)]
     shift = jnp.where(jnp.asarray(chosen), scale, 0).astype(protocol.y0.dtype)
     return jnp.where(jnp.isfinite(shift), shift, 0)
+
+
+def twin_times(protocol: ResolvedProtocol, numerics: ResolvedNumerics) -> Array | None:
+    """The times at which an indicator asks for samples of the twin solve, or ``None``
+    (at most one indicator may ask)."""
+    times = [t for ind in numerics.indicators if (t := ind.twin_times(protocol)) is not None]
+    if len(times) > 1:
+        raise ValueError("at most one indicator may ask for samples of the twin solve.")
+    return times[0] if times else None
+
+
+def uses_twin(numerics: ResolvedNumerics) -> bool:
+    """Whether an indicator reads the shared twin solve."""
+    return any(ind.uses_twin for ind in numerics.indicators)
+
+
+def twin_start(
+    system: AbstractBeltSystem,
+    nominal: dict[str, Array],
+    protocol: ResolvedProtocol,
+    numerics: ResolvedNumerics,
+) -> tuple[Array, Args]:
+    """``(q0, args)`` of the twin solve: the nominal copy and the twin, shifted by
+    :func:`twin_shift` of the nominal amplitudes. Its monitor is
+    ``DivergenceMonitor()``."""
+    q0 = protocol.y0
+    pair = jnp.stack([q0, q0 + twin_shift(protocol, nominal["amplitude"])])
+    return pair, make_args(system, protocol, numerics)
 
 
 def twin_pass(
@@ -204,8 +273,26 @@ def twin_pass(
 
     The shared twin solve (when an indicator uses it), every indicator's outputs, the
     stick classes and condition (5), and the status masking; returns the dict of
-    :func:`classify_point`.
+    :func:`classify_point`. A sweep may run the twin solve itself: :func:`twin_start`,
+    then :func:`twin_outputs`.
     """
+    twin = None
+    if uses_twin(numerics):
+        pair, args = twin_start(system, nominal, protocol, numerics)
+        ts = twin_times(protocol, numerics)
+        twin = _solve(pair, args, numerics, DivergenceMonitor(), ts=ts)
+    return twin_outputs(system, nominal, protocol, numerics, twin)
+
+
+def twin_outputs(
+    system: AbstractBeltSystem,
+    nominal: dict[str, Array],
+    protocol: ResolvedProtocol,
+    numerics: ResolvedNumerics,
+    twin: SolveOutput | None,
+) -> dict[str, Array]:
+    """The outputs of :func:`twin_pass` from the twin solve (``None`` when no indicator
+    uses it)."""
     indicators = numerics.indicators
     args = make_args(system, protocol, numerics)
     q0 = protocol.y0
@@ -213,14 +300,7 @@ def twin_pass(
     window = protocol.t_end - protocol.t_transient
     statuses = [nominal["status"]]
     n_steps = nominal["n_steps"]
-
-    twin = None
-    if any(ind.uses_twin for ind in indicators):
-        times = [t for ind in indicators if (t := ind.twin_times(protocol)) is not None]
-        if len(times) > 1:
-            raise ValueError("at most one indicator may ask for samples of the twin solve.")
-        pair = jnp.stack([q0, q0 + twin_shift(protocol, amplitude)])
-        twin = _solve(pair, args, numerics, DivergenceMonitor(), ts=times[0] if times else None)
+    if twin is not None:
         statuses.append(twin.status)
         n_steps = n_steps + twin.num_accepted_steps
     monitors = {}

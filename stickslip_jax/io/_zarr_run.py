@@ -28,6 +28,7 @@ import numpy as np
 from ..sweep import (
     Grid,
     Progress,
+    QueueBatch,
     Sweep,
     TwoPassBatch,
     compute_group,
@@ -48,7 +49,13 @@ def output_shapes(sweep: Sweep, names) -> dict[str, tuple[tuple[int, ...], np.dt
     shapes of its batch functions (``eqx.filter_eval_shape``: nothing is computed)."""
     values = {k: jax.ShapeDtypeStruct((sweep.chunk_size,), sweep.dtype) for k in names}
     fn = sweep.fn
-    if isinstance(fn, TwoPassBatch):
+    if isinstance(fn, TwoPassBatch) and fn.queued:
+        n = jax.ShapeDtypeStruct((), np.int32)
+        batch = QueueBatch(values, None, n, sweep.chunk_size)
+        first, _ = eqx.filter_eval_shape(fn.first, batch, *sweep.context)
+        batch = QueueBatch(values, first, n, sweep.chunk_size)
+        out, _ = eqx.filter_eval_shape(fn.second, batch, *sweep.context)
+    elif isinstance(fn, TwoPassBatch):
         first = eqx.filter_eval_shape(fn.first, values, *sweep.context)
         out = eqx.filter_eval_shape(fn.second, (values, first), *sweep.context)
     else:

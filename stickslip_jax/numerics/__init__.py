@@ -33,10 +33,18 @@ from ._options import (
     resolve_numerics as resolve_numerics,
     resolve_protocol as resolve_protocol,
 )
+from ._queue import QueueStats as QueueStats, queued_solves as queued_solves
 from ._rk import (
     invalidate_fsal as invalidate_fsal,
     rk_step as rk_step,
     straight_line_capable as straight_line_capable,
+)
+from ._segments import (
+    SegmentState as SegmentState,
+    continue_segments as continue_segments,
+    finish_segments as finish_segments,
+    fresh_segments as fresh_segments,
+    segment_steps_for as segment_steps_for,
 )
 from ._smooth import (
     smooth_field as smooth_field,

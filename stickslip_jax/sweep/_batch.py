@@ -9,8 +9,8 @@ lane rebuilds its system from the ``template`` (see
 :func:`~stickslip_jax.sweep.template_of`); parameter values, protocol numbers and
 tolerances are traced, so changing them never recompiles.
 
-``classify_grid`` runs in two passes (:data:`CLASSIFY`), over groups of up to
-``SORT_GROUP_CHUNKS`` chunks per local device: first
+``classify_grid`` runs in two passes (:data:`~stickslip_jax.sweep.CLASSIFY`), over
+groups of up to ``SORT_GROUP_CHUNKS`` chunks per local device: first
 :func:`~stickslip_jax.indicators.nominal_pass` chunk by chunk, then
 :func:`~stickslip_jax.indicators.twin_pass` over the same points **sorted by the
 nominal solve's step count**. A vmapped adaptive solve steps every lane until the
@@ -18,10 +18,13 @@ slowest one finishes, and the twin solve's step count follows the nominal one's
 (correlation 0.98 on the paper's section), so sorted chunks waste fewer lane-steps:
 lane utilisation of the twin pass 0.75 -> 0.83 on the section (benchmarks/RESULTS.md,
 section A). A point's result does not depend on its chunk (see ``CPU_CHUNK_POINTS``),
-so the order changes no result, bit for bit.
+so the order changes no result, bit for bit. With ``Execution(queue=True)``
+(experimental, :data:`~stickslip_jax.sweep.CLASSIFY_QUEUED`) each pass is one queue
+of solves per device instead (``_passes.py``; :func:`_queued_group`).
 
 With more than one local JAX device, the chunks of a group are shared between all of
-them, each chunk computed whole on the first free device (see ``_devices.py``).
+them, each chunk computed whole on the first free device (see ``_devices.py``); the
+queues deal the group's points to the devices in turn.
 Streaming the chunks to a store is ``stickslip_jax.io``'s part (:func:`compute_group`
 is its entry point).
 """
@@ -30,38 +33,28 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..indicators import nominal_pass, twin_pass
-from ..models import with_parameters
-from ..numerics import STATUS_MEANINGS
+from . import _passes
+from ._chunks import Outputs, chunk_values, concat, groups, iter_chunks, pad
 from ._devices import batch_runner, default_devices
+from ._passes import QueueBatch, TwoPassBatch
 from ._progress import Progress, format_counts
 
 __all__ = [
     "BYTES_PER_POINT",
-    "CLASSIFY",
     "CPU_CHUNK_POINTS",
     "FIRST_PASS_SHARE",
     "SORT_GROUP_CHUNKS",
-    "Outputs",
     "Sweep",
-    "TwoPassBatch",
     "chunk_size_for",
-    "chunk_values",
     "compute_group",
     "default_max_chunk_points",
-    "groups",
-    "iter_chunks",
-    "nominal_batch",
     "run_chunks",
-    "status_counts",
-    "twin_batch",
 ]
 
 #: Rough device memory per grid point of one chunk (solver state of the two solves,
@@ -131,121 +124,6 @@ def default_max_chunk_points() -> int:
     return 2**62
 
 
-@eqx.filter_jit
-def nominal_batch(values: dict, template, protocol, numerics) -> dict:
-    """``nominal_pass`` vmapped over the ``(chunk,)`` parameter ``values``."""
-
-    def one(v):
-        return nominal_pass(with_parameters(template, v), protocol, numerics)
-
-    return jax.vmap(one)(values)
-
-
-@eqx.filter_jit
-def twin_batch(inputs: tuple[dict, dict], template, protocol, numerics) -> dict:
-    """``twin_pass`` vmapped over ``inputs = (values, nominal)``, ``nominal`` being the
-    outputs of :func:`nominal_batch` for the same points."""
-
-    def one(v, nominal):
-        return twin_pass(with_parameters(template, v), nominal, protocol, numerics)
-
-    return jax.vmap(one)(*inputs)
-
-
-@dataclasses.dataclass(frozen=True)
-class TwoPassBatch:
-    """A sweep in two passes over the same points, the second ordered by the first.
-
-    - ``first``: ``(values, template, protocol, numerics) -> outputs`` (leading axis
-      the batch).
-    - ``second``: ``((values, first_outputs), template, protocol, numerics) -> outputs``.
-    - ``order_by``: the output of ``first`` (an integer cost, e.g. step counts) by
-      which the points of a group of chunks are sorted before the second pass.
-    """
-
-    first: Callable
-    second: Callable
-    order_by: str
-
-
-#: ``classify_grid``'s sweep: :func:`nominal_batch`, then :func:`twin_batch` ordered by
-#: the nominal solve's accepted steps. Same results as ``classify_point`` vmapped.
-CLASSIFY = TwoPassBatch(nominal_batch, twin_batch, "n_steps")
-
-
-def iter_chunks(n_points: int, chunk_size: int) -> Iterator[tuple[int, int]]:
-    """``(start, stop)`` of each chunk of ``range(n_points)``."""
-    for start in range(0, n_points, chunk_size):
-        yield start, min(start + chunk_size, n_points)
-
-
-def chunk_values(points: dict[str, np.ndarray], start: int, stop: int, size: int, dtype) -> dict:
-    """The parameter values of one chunk, each padded to ``size`` points."""
-    return {
-        name: jnp.asarray(_pad(np.asarray(v[start:stop]), size), dtype=dtype)
-        for name, v in points.items()
-    }
-
-
-class Outputs:
-    """The flat ``(N, ...)`` outputs, filled chunk by chunk, and the status counts.
-
-    ``put`` raises ``error`` (a ``ValueError`` subclass) naming ``where`` when a piece
-    does not fit the outputs so far (e.g. a damaged store chunk).
-    """
-
-    def __init__(self, n_points: int, error: type[ValueError] = ValueError):
-        self.n_points = n_points
-        self.error = error
-        self.arrays: dict[str, np.ndarray] | None = None
-        self.counts = dict.fromkeys(STATUS_MEANINGS, 0)
-
-    def put(self, start: int, piece: dict[str, np.ndarray], where: str) -> None:
-        if self.arrays is None:
-            self.arrays = {
-                k: np.empty((self.n_points, *np.shape(a)[1:]), np.asarray(a).dtype)
-                for k, a in piece.items()
-            }
-        if set(piece) != set(self.arrays):
-            raise self.error(
-                f"{where} holds the outputs {sorted(piece)}, expected {sorted(self.arrays)}."
-            )
-        for k, a in piece.items():
-            a = np.asarray(a)
-            target = self.arrays[k]
-            if a.dtype != target.dtype or a.shape[1:] != target.shape[1:]:
-                raise self.error(
-                    f"{where}: output {k!r} is {a.dtype}{list(a.shape[1:])}, expected "
-                    f"{target.dtype}{list(target.shape[1:])}."
-                )
-            target[start : start + len(a)] = a
-        if "status" in piece:
-            for name, c in status_counts(piece["status"]).items():
-                self.counts[name] += c
-
-
-def status_counts(status) -> dict[str, int]:
-    """Points per status flag (``STATUS_MEANINGS``)."""
-    codes = np.bincount(np.asarray(status, np.int64), minlength=len(STATUS_MEANINGS))
-    return {STATUS_MEANINGS[c]: int(v) for c, v in enumerate(codes[: len(STATUS_MEANINGS)])}
-
-
-def _pad(a: np.ndarray, size: int) -> np.ndarray:
-    """``a`` padded along its first axis to ``size`` by repeating its last row."""
-    n = len(a)
-    return a if n >= size else np.concatenate([a, np.repeat(a[-1:], size - n, axis=0)])
-
-
-def groups(chunks: list, size: int) -> Iterator[list]:
-    """``chunks`` in consecutive groups of ``size``."""
-    for i in range(0, len(chunks), size):
-        yield chunks[i : i + size]
-
-
-def _concat(pieces: list[dict]) -> dict[str, np.ndarray]:
-    return {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
-
-
 def _map_chunks(runner, points, bounds, chunk_size, context, dtype, extra=None, on_batch=None):
     """The outputs of ``runner`` over the chunks ``bounds`` of ``points``, concatenated;
     with ``extra`` (a dict of NumPy arrays over the same points) each chunk's batch is
@@ -256,11 +134,11 @@ def _map_chunks(runner, points, bounds, chunk_size, context, dtype, extra=None, 
     for s, e in bounds:
         values = chunk_values(points, s, e, chunk_size, dtype)
         if extra is not None:
-            values = (values, {k: _pad(v[s:e], chunk_size) for k, v in extra.items()})
+            values = (values, {k: pad(v[s:e], chunk_size) for k, v in extra.items()})
         batches.append(values)
     outs = runner.map(batches, context, on_batch=on_batch)
     by_start = sorted(zip(bounds, outs, strict=True), key=lambda x: x[0][0])
-    return _concat([{k: v[: e - s] for k, v in o.items()} for (s, e), o in by_start])
+    return concat([{k: v[: e - s] for k, v in o.items()} for (s, e), o in by_start])
 
 
 #: Share of a point's work counted when its first pass of two is done (progress only).
@@ -305,6 +183,9 @@ class Sweep:
       :class:`TwoPassBatch`; ``context``: ``(template, protocol, numerics)``.
     - ``chunk_size``, ``dtype``; ``devices`` (default
       :func:`~stickslip_jax.sweep.default_devices`).
+    - ``n_points``: the points of the whole sweep, when known; a queued
+      :class:`TwoPassBatch` sizes its queues by it (one queue length for every group,
+      so one compiled function).
     """
 
     fn: Callable | TwoPassBatch
@@ -312,6 +193,7 @@ class Sweep:
     chunk_size: int
     dtype: np.dtype
     devices: Sequence[jax.Device] | None = None
+    n_points: int | None = None
 
     @property
     def runners(self):
@@ -323,16 +205,31 @@ class Sweep:
         """Chunks per group: ``SORT_GROUP_CHUNKS`` per device."""
         return SORT_GROUP_CHUNKS * self.runners[0].n_devices
 
+    def queue_points(self, group_points: int) -> int:
+        """Points ``P`` of each device's queue for a group of ``group_points``: a
+        multiple of ``chunk_size`` (the lanes), the same for every group of the sweep
+        when ``n_points`` is known."""
+        n_devices = self.runners[0].n_devices
+        lanes = self.chunk_size
+        need = math.ceil(math.ceil(group_points / n_devices) / lanes)
+        if self.n_points is not None:
+            whole = math.ceil(math.ceil(self.n_points / n_devices) / lanes)
+            need = max(need, min(SORT_GROUP_CHUNKS, whole))
+        return lanes * need
 
-def compute_group(sweep: Sweep, points, bounds, report=None) -> list[dict]:
+
+def compute_group(sweep: Sweep, points, bounds, report=None, stats=None) -> list[dict]:
     """The outputs of the chunks ``bounds`` (a list of ``(start, stop)``), one dict each.
 
     A single-pass ``fn`` computes each chunk; a :class:`TwoPassBatch` runs its first
     pass over the chunks, sorts all their points by ``order_by`` (a stable sort) and
     runs the second pass over the sorted points in chunks of ``chunk_size``, the most
     expensive chunk first (so that on several devices the last chunks to start are
-    the cheap ones). ``report(n)``: ``n`` more points' worth of work is done (the
-    calls of a group add up to its points; see ``FIRST_PASS_SHARE``).
+    the cheap ones). A queued one runs each pass as one queue per device
+    (:func:`_queued_group`). ``report(n)``: ``n`` more points' worth of work is done
+    (the calls of a group add up to its points; see ``FIRST_PASS_SHARE``); ``stats``:
+    a list that gets the lane statistics of each queue (``lane_steps``,
+    ``used_steps``, ``pass``).
     """
     fn, chunk_size = sweep.fn, sweep.chunk_size
     index = np.concatenate([np.arange(s, e) for s, e in bounds])
@@ -350,6 +247,8 @@ def compute_group(sweep: Sweep, points, bounds, report=None) -> list[dict]:
     if not isinstance(fn, TwoPassBatch):
         (runner,) = sweep.runners
         out = run(runner, sub, local, 1.0, last_pass=True)
+    elif fn.queued:
+        out = _queued_group(sweep, sub, progress, stats)
     else:
         first_runner, second_runner = sweep.runners
         first = run(first_runner, sub, local, FIRST_PASS_SHARE, last_pass=False)
@@ -369,6 +268,48 @@ def compute_group(sweep: Sweep, points, bounds, report=None) -> list[dict]:
         pieces.append({k: v[at : at + e - s] for k, v in out.items()})
         at += e - s
     return pieces
+
+
+def _queued_group(sweep: Sweep, sub: dict, progress: _GroupProgress, stats) -> dict:
+    """Both passes of a queued :class:`TwoPassBatch` over the points ``sub``.
+
+    Each pass deals the points to the devices in turn (device ``d`` of ``D`` takes
+    points ``d, d + D, ...``), one queue per device: the first pass in the given order,
+    the second sorted by ``order_by``, the most expensive first, so that a queue ends
+    with its cheapest solves (a lane that finishes last then waits least).
+    """
+    fn = sweep.fn
+    first_runner, second_runner = sweep.runners
+    n = len(next(iter(sub.values())))
+    size = sweep.queue_points(n)
+
+    def run(runner, order, share, last_pass, extra, name):
+        queues = [order[d :: runner.n_devices] for d in range(min(runner.n_devices, n))]
+        batches = []
+        for q in queues:
+            values = {
+                k: jnp.asarray(pad(np.asarray(v)[q], size), dtype=sweep.dtype)
+                for k, v in sub.items()
+            }
+            more = None if extra is None else {k: pad(v[q], size) for k, v in extra.items()}
+            n_valid = jnp.asarray(len(q), jnp.int32)
+            lanes, steps = sweep.chunk_size, _passes.SEGMENT_STEPS
+            batches.append(QueueBatch(values, more, n_valid, lanes, steps))
+        on_batch = progress([(0, len(q)) for q in queues], share, last_pass=last_pass)
+        outs = runner.map(batches, sweep.context, on_batch=on_batch)
+        result = {}
+        for q, (out, st) in zip(queues, outs, strict=True):
+            for k, v in out.items():
+                if k not in result:
+                    result[k] = np.empty((n, *v.shape[1:]), v.dtype)
+                result[k][q] = v[: len(q)]
+            if stats is not None:
+                stats.append({"pass": name, **{k: int(v) for k, v in st.items()}})
+        return result
+
+    first = run(first_runner, np.arange(n), FIRST_PASS_SHARE, False, None, "first")
+    order = np.argsort(first[fn.order_by], kind="stable")[::-1]
+    return run(second_runner, order, 1.0 - FIRST_PASS_SHARE, True, first, "second")
 
 
 def run_chunks(

@@ -1,0 +1,181 @@
+"""A queue of solves on a fixed number of lanes, each lane refilled as soon as it is free.
+
+A vmapped adaptive solve steps all its lanes until the slowest one is done, so lanes
+whose point finished early wait (lane utilisation 0.75 in the nominal pass of the
+paper's section in chunks of 128). :func:`queued_solves` instead runs ``lanes`` solves
+side by side in segments of ``steps`` steps (``_segments``); after each segment every
+lane whose solve is done stores its final state and takes the next solve of the queue,
+all inside one ``lax.while_loop``. A solve cut into segments is bit for bit the solve in
+one piece, and a lane's arithmetic does not depend on the others, so the results do not
+depend on the number of lanes, the order of the queue or which lane takes which solve.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.tree_util as jtu
+from jaxtyping import Array, ArrayLike, Int
+
+from ._field import Args
+from ._segments import DONE, RUNNING, SegmentState, continue_segments
+
+__all__ = ["QueueStats", "queued_solves"]
+
+
+class QueueStats(eqx.Module):
+    """Lane bookkeeping of :func:`queued_solves`: ``lane_steps``, the steps computed
+    (lanes times the steps of each segment's slowest lane, summed over the segments),
+    and ``used_steps``, the steps the solves tried; ``used_steps / lane_steps`` is the
+    lane utilisation."""
+
+    lane_steps: Array
+    used_steps: Array
+
+
+class _Packing:
+    """Rows of a batched pytree packed into two matrices, one of floats and one of
+    ``int32`` (integer and boolean leaves), and back, exactly: the queue moves whole
+    solves between lanes and storage with a few gathers and scatters of rows instead
+    of one per leaf (half the program, measured)."""
+
+    def __init__(self, batched):
+        leaves, self.treedef = jtu.tree_flatten(batched)
+        self.shapes = [leaf.shape[1:] for leaf in leaves]
+        self.dtypes = [leaf.dtype for leaf in leaves]
+        self.floats = [jnp.issubdtype(d, jnp.floating) for d in self.dtypes]
+        float_dtypes = [d for d, f in zip(self.dtypes, self.floats, strict=True) if f]
+        self.float_dtype = jnp.result_type(*float_dtypes) if float_dtypes else jnp.float32
+
+    def pack(self, batched) -> tuple[Array, Array]:
+        leaves = jtu.tree_leaves(batched)
+        rows = leaves[0].shape[0]
+        floats = [
+            leaf.reshape(rows, -1).astype(self.float_dtype)
+            for leaf, f in zip(leaves, self.floats, strict=True)
+            if f
+        ]
+        ints = [
+            leaf.reshape(rows, -1).astype(jnp.int32)
+            for leaf, f in zip(leaves, self.floats, strict=True)
+            if not f
+        ]
+        empty = jnp.zeros((rows, 0))
+        return (
+            jnp.concatenate(floats, axis=1) if floats else empty.astype(self.float_dtype),
+            jnp.concatenate(ints, axis=1) if ints else empty.astype(jnp.int32),
+        )
+
+    def unpack(self, floats: Array, ints: Array):
+        rows = floats.shape[0]
+        leaves, at = [], {True: 0, False: 0}
+        for shape, dtype, f in zip(self.shapes, self.dtypes, self.floats, strict=True):
+            size = math.prod(shape)
+            source = floats if f else ints
+            part = source[:, at[f] : at[f] + size]
+            at[f] += size
+            leaves.append(part.reshape(rows, *shape).astype(dtype))
+        return jtu.tree_unflatten(self.treedef, leaves)
+
+
+def queued_solves(
+    starts: SegmentState,
+    args: Args,
+    n_valid: Int[ArrayLike, ""],
+    *,
+    lanes: int,
+    steps: int,
+    max_steps: int,
+    solver,
+    monitor,
+    rtol: ArrayLike,
+    atol: ArrayLike,
+) -> tuple[SegmentState, QueueStats]:
+    """The final :class:`SegmentState` of every solve of a queue.
+
+    - ``starts``: the solves after their first step
+      (:func:`~stickslip_jax.numerics._segments.start_segments`), leading axis ``P``;
+      ``args``: their solver arguments, leading axis ``P``.
+    - ``n_valid``: only the first ``n_valid`` solves are run (the rest is padding, so a
+      queue of any length up to ``P`` reuses one compiled function); the states of the
+      others are returned as they came.
+    - ``lanes``: solves side by side (vmapped); ``steps``: steps per segment, a divisor
+      of ``max_steps``; ``solver``, ``monitor``, ``rtol``, ``atol`` as in
+      :func:`~stickslip_jax.numerics.solve_copies`.
+    """
+    size = jtu.tree_leaves(starts)[0].shape[0]
+    lanes = min(lanes, size)
+    n_valid = jnp.minimum(jnp.asarray(n_valid, jnp.int32), size)
+    counter = jnp.int64 if jax.config.jax_enable_x64 else jnp.int32
+
+    def one(state, a):
+        return continue_segments(
+            state,
+            a,
+            steps=steps,
+            max_steps=max_steps,
+            solver=solver,
+            monitor=monitor,
+            rtol=rtol,
+            atol=atol,
+        )
+
+    segment = jax.vmap(one)
+    states = _Packing(starts)
+    arguments = _Packing(args)
+    start_f, start_i = states.pack(starts)
+    args_f, args_i = arguments.pack(args)
+    first = jnp.arange(lanes, dtype=jnp.int32)
+    point = jnp.where(first < n_valid, first, -1)
+    index = jnp.maximum(point, 0)
+    lane_state = states.unpack(start_f[index], start_i[index])
+    idle = point < 0
+    lane_state = eqx.tree_at(
+        lambda s: s.code, lane_state, jnp.where(idle, DONE, lane_state.code).astype(jnp.int8)
+    )
+    lane_f, lane_i = states.pack(lane_state)
+    carry = (
+        (lane_f, lane_i),
+        (args_f[index], args_i[index]),
+        point,
+        jnp.minimum(jnp.asarray(lanes, jnp.int32), n_valid),
+        (start_f, start_i),
+        jnp.zeros((), counter),
+        jnp.zeros((), counter),
+    )
+
+    def cond(carry):
+        return jnp.any(carry[2] >= 0)
+
+    def body(carry):
+        lane, lane_args, point, following, out, lane_steps, used = carry
+        before = states.unpack(*lane)
+        after = segment(before, arguments.unpack(*lane_args))
+        taken = after.steps - before.steps
+        lane_steps = lane_steps + lanes * jnp.max(taken).astype(counter)
+        used = used + jnp.sum(taken, dtype=counter)
+        done = (after.code != RUNNING) & (point >= 0)
+        lane = states.pack(after)
+        # Store the finished solves (out-of-range rows are dropped).
+        rows = jnp.where(done, point, size)
+        out = tuple(o.at[rows].set(x, mode="drop") for o, x in zip(out, lane, strict=True))
+        # The next solves of the queue, in lane order.
+        candidate = following + jnp.cumsum(done, dtype=jnp.int32) - 1
+        refill = done & (candidate < n_valid)
+        new = jnp.minimum(candidate, size - 1)
+        pick = refill[:, None]
+        lane = tuple(
+            jnp.where(pick, s[new], x) for s, x in zip((start_f, start_i), lane, strict=True)
+        )
+        lane_args = tuple(
+            jnp.where(pick, s[new], x) for s, x in zip((args_f, args_i), lane_args, strict=True)
+        )
+        point = jnp.where(done, jnp.where(refill, candidate, -1), point)
+        following = jnp.minimum(following + jnp.sum(done, dtype=jnp.int32), n_valid)
+        return lane, lane_args, point, following, out, lane_steps, used
+
+    *_, out, lane_steps, used = jax.lax.while_loop(cond, body, carry)
+    return states.unpack(*out), QueueStats(lane_steps=lane_steps, used_steps=used)

@@ -1,0 +1,231 @@
+"""The batch functions of ``classify_grid``'s two passes: chunks, or a queue of solves.
+
+Two forms of the same computation (results identical, bit for bit):
+
+- **chunks** (:data:`CLASSIFY`, the default): :func:`nominal_batch` and
+  :func:`twin_batch`
+  vmap :func:`~stickslip_jax.indicators.nominal_pass` /
+  :func:`~stickslip_jax.indicators.twin_pass` over a chunk of points; a chunk's lanes
+  all wait for its slowest point (lane utilisation 0.75 in the nominal pass of the
+  paper's section, 0.83 in the sorted twin pass);
+- **a queue** (:data:`CLASSIFY_QUEUED`, ``Execution(queue=True)``, experimental: test runs
+  that compiled it crashed inside XLA, benchmarks/RESULTS.md section R):
+  :func:`nominal_queue` and
+  :func:`twin_queue` take a :class:`QueueBatch` of up to ``P`` points and solve them on
+  ``lanes`` lanes, each lane taking the next point of the queue as soon as its solve is
+  done (:func:`~stickslip_jax.numerics.queued_solves`: the solves run in segments of
+  :data:`SEGMENT_STEPS` steps and resume exactly). The cheap parts before and after the
+  solve (initial states, reductions, the other indicators' own computations) are
+  vmapped over consecutive chunks of ``lanes`` points, as in the chunked form.
+
+A twin solve sampled at given times (an indicator's ``twin_times``, e.g. the orbit test)
+cannot be cut into segments; such a sweep uses the chunks (:func:`classify_batch`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.tree_util as jtu
+from jaxtyping import Array
+
+from ..indicators import (
+    nominal_monitor,
+    nominal_outputs,
+    nominal_pass,
+    nominal_start,
+    twin_outputs,
+    twin_pass,
+    twin_start,
+    twin_times,
+    uses_twin,
+)
+from ..models import with_parameters
+from ..monitors import DivergenceMonitor
+from ..numerics import (
+    finish_segments,
+    fresh_segments,
+    queued_solves,
+    segment_steps_for,
+)
+
+__all__ = [
+    "CLASSIFY",
+    "CLASSIFY_QUEUED",
+    "SEGMENT_STEPS",
+    "QueueBatch",
+    "TwoPassBatch",
+    "classify_batch",
+    "nominal_batch",
+    "nominal_queue",
+    "twin_batch",
+    "twin_queue",
+]
+
+#: Steps per segment of a queued solve (at most; the largest divisor of ``max_steps``
+#: not above it). A lane whose solve ends inside a segment waits for the segment's end
+#: (about half a segment per solve, 1 % of the section's 2700-step solves), and every
+#: segment re-enters diffrax's loop (its initial evaluations); other lengths were not
+#: measured (``benchmarks/queue_lanes.py --part segments`` does).
+SEGMENT_STEPS: int = 64
+
+
+@dataclasses.dataclass(frozen=True)
+class TwoPassBatch:
+    """A sweep in two passes over the same points, the second ordered by the first.
+
+    - ``first``: ``(batch, template, protocol, numerics) -> outputs`` (leading axis
+      the points).
+    - ``second``: the same with ``batch`` also holding the first pass's outputs.
+    - ``order_by``: the output of ``first`` (an integer cost, e.g. step counts) by
+      which the points of a group of chunks are sorted before the second pass.
+    - ``queued``: ``batch`` is a :class:`QueueBatch` (else ``values`` of a chunk, and
+      ``(values, first outputs)`` for ``second``).
+    """
+
+    first: Callable
+    second: Callable
+    order_by: str
+    queued: bool = False
+
+
+class QueueBatch(eqx.Module):
+    """The points of one queue: ``values`` (each ``(P,)``), ``extra`` (the first pass's
+    outputs for the second pass, leading axis ``P``, else ``None``), ``n_valid`` (the
+    first ``n_valid`` points are real, the rest padding); static: ``lanes`` (a divisor
+    of ``P``) and ``steps`` (steps per segment, at most; default
+    :data:`SEGMENT_STEPS`)."""
+
+    values: dict
+    extra: dict | None
+    n_valid: Array
+    lanes: int = eqx.field(static=True)
+    steps: int = eqx.field(static=True, default=SEGMENT_STEPS)
+
+
+def _chunk_map(fn, args: tuple, lanes: int):
+    """``fn(*args)`` vmapped over consecutive chunks of ``lanes`` points of ``args``
+    (leading axis ``P``), one chunk at a time (the vmapped computations are those of a
+    chunk of the chunked sweep)."""
+    size = jtu.tree_leaves(args)[0].shape[0]
+    chunks = jtu.tree_map(lambda a: a.reshape(size // lanes, lanes, *a.shape[1:]), args)
+    out = jax.lax.map(lambda chunk: jax.vmap(fn)(*chunk), chunks)
+    return jtu.tree_map(lambda a: a.reshape(size, *a.shape[2:]), out)
+
+
+def _solve_queue(starts, args, batch: QueueBatch, numerics, monitor):
+    steps = segment_steps_for(numerics.max_steps, batch.steps)
+    states, stats = queued_solves(
+        starts,
+        args,
+        batch.n_valid,
+        lanes=batch.lanes,
+        steps=steps,
+        max_steps=numerics.max_steps,
+        solver=numerics.solver,
+        monitor=monitor,
+        rtol=numerics.rtol,
+        atol=numerics.atol,
+    )
+    return states, {"lane_steps": stats.lane_steps, "used_steps": stats.used_steps}
+
+
+def _fresh(q0, args, numerics, monitor):
+    return fresh_segments(
+        q0, args, solver=numerics.solver, monitor=monitor, rtol=numerics.rtol, atol=numerics.atol
+    )
+
+
+@eqx.filter_jit
+def nominal_queue(batch: QueueBatch, template, protocol, numerics) -> tuple[dict, dict]:
+    """``nominal_pass`` of every point of ``batch``, its solves queued on
+    ``batch.lanes`` lanes; returns ``(outputs, stats)``, ``stats`` the lane steps
+    computed and used (``lane_steps``, ``used_steps``)."""
+    monitor = nominal_monitor(numerics)
+
+    def start(v):
+        q0, args = nominal_start(with_parameters(template, v), protocol, numerics)
+        return _fresh(q0, args, numerics, monitor), args
+
+    starts, args = _chunk_map(start, (batch.values,), batch.lanes)
+    states, stats = _solve_queue(starts, args, batch, numerics, monitor)
+
+    def finish(v, state):
+        system = with_parameters(template, v)
+        return nominal_outputs(system, protocol, numerics, finish_segments(state))
+
+    out = _chunk_map(finish, (batch.values, states), batch.lanes)
+    return out, stats
+
+
+@eqx.filter_jit
+def twin_queue(batch: QueueBatch, template, protocol, numerics) -> tuple[dict, dict]:
+    """``twin_pass`` of every point of ``batch`` (``batch.extra``: their
+    :func:`nominal_queue` outputs), the twin solves queued; ``(outputs, stats)``."""
+    values, nominal = batch.values, batch.extra
+    if not uses_twin(numerics):
+
+        def alone(v, nom):
+            return twin_outputs(with_parameters(template, v), nom, protocol, numerics, None)
+
+        out = _chunk_map(alone, (values, nominal), batch.lanes)
+        zero = jnp.zeros((), jnp.int32)
+        return out, {"lane_steps": zero, "used_steps": zero}
+    monitor = DivergenceMonitor()
+
+    def start(v, nom):
+        pair, args = twin_start(with_parameters(template, v), nom, protocol, numerics)
+        return _fresh(pair, args, numerics, monitor), args
+
+    starts, args = _chunk_map(start, (values, nominal), batch.lanes)
+    states, stats = _solve_queue(starts, args, batch, numerics, monitor)
+
+    def finish(v, nom, state):
+        system = with_parameters(template, v)
+        return twin_outputs(system, nom, protocol, numerics, finish_segments(state))
+
+    out = _chunk_map(finish, (values, nominal, states), batch.lanes)
+    return out, stats
+
+
+@eqx.filter_jit
+def nominal_batch(values: dict, template, protocol, numerics) -> dict:
+    """``nominal_pass`` vmapped over the ``(chunk,)`` parameter ``values``."""
+
+    def one(v):
+        return nominal_pass(with_parameters(template, v), protocol, numerics)
+
+    return jax.vmap(one)(values)
+
+
+@eqx.filter_jit
+def twin_batch(inputs: tuple[dict, dict], template, protocol, numerics) -> dict:
+    """``twin_pass`` vmapped over ``inputs = (values, nominal)``, ``nominal`` being the
+    outputs of :func:`nominal_batch` for the same points."""
+
+    def one(v, nominal):
+        return twin_pass(with_parameters(template, v), nominal, protocol, numerics)
+
+    return jax.vmap(one)(*inputs)
+
+
+#: ``classify_grid``'s sweep: :func:`nominal_queue`, then :func:`twin_queue` ordered by
+#: the nominal solve's accepted steps. Same results as ``classify_point`` vmapped.
+CLASSIFY_QUEUED = TwoPassBatch(nominal_queue, twin_queue, "n_steps", queued=True)
+
+#: The same sweep in chunks (:func:`nominal_batch`, :func:`twin_batch`), for a twin
+#: solve sampled at given times.
+CLASSIFY = TwoPassBatch(nominal_batch, twin_batch, "n_steps")
+
+
+def classify_batch(protocol, numerics, *, queue: bool = False) -> TwoPassBatch:
+    """``classify_grid``'s sweep: :data:`CLASSIFY` (the default), or with
+    ``queue`` :data:`CLASSIFY_QUEUED`, unless an indicator samples the twin solve at given
+    times (such a solve cannot be cut into segments)."""
+    if not queue or (uses_twin(numerics) and twin_times(protocol, numerics) is not None):
+        return CLASSIFY
+    return CLASSIFY_QUEUED

@@ -1,0 +1,254 @@
+"""Solves in segments and the queue of solves: bit for bit the solve in one piece.
+
+The reference is the library's solve in one piece (``solve_copies``, whose agreement
+with the exact event-driven solution the other tests check): cutting a solve into
+segments, moving it between lanes or reordering the queue must not change a bit.
+
+All ``slow``: the queue is experimental (``Execution(queue=True)``); full test runs that
+compiled its programs crashed inside XLA (benchmarks/RESULTS.md, section R), so the
+default run does not compile them.
+"""
+
+import jax
+import jax.numpy as jnp
+import jax.tree_util as jtu
+import numpy as np
+import pytest
+
+import stickslip_jax as ss
+from stickslip_jax import models
+from stickslip_jax.indicators import make_args, nominal_monitor, resolve_indicators
+from stickslip_jax.monitors import DivergenceMonitor
+from stickslip_jax.numerics import (
+    Numerics,
+    Protocol,
+    continue_segments,
+    finish_segments,
+    fresh_segments,
+    queued_solves,
+    resolve_numerics,
+    resolve_protocol,
+    segment_steps_for,
+    solve_copies,
+)
+from stickslip_jax.numerics._segments import RUNNING
+from stickslip_jax.sweep import CLASSIFY, CLASSIFY_QUEUED, classify_batch
+
+pytestmark = pytest.mark.slow
+
+#: Points of the paper's section (T02 = 19.62): stick-slip, chaotic, slip-slip, and
+#: T01 = 0 (no friction on the first mass).
+POINTS = {"v0": [1.0, 1.4, 2.5, 0.4, 3.3, 1.8], "T01": [30.0, 29.43, 30.0, 10.0, 0.0, 45.0]}
+
+
+def _setup(t_end=40.0, t_transient=20.0, max_steps=200_000):
+    dt = np.dtype("float64")
+    system = models.TwoMassBelt(T02=19.62)
+    protocol = resolve_protocol(Protocol(t_end=t_end, t_transient=t_transient), system, dt)
+    indicators = resolve_indicators(("twin",), t_transient=t_transient, t_end=t_end, dtype=dt)
+    numerics = resolve_numerics(Numerics(max_steps=max_steps), indicators)
+    return system, protocol, numerics
+
+
+def _args(system, protocol, numerics, v0, t01):
+    point = models.with_parameters(system, {"v0": jnp.asarray(v0), "T01": jnp.asarray(t01)})
+    return make_args(point, protocol, numerics)
+
+
+def _batched_args(system, protocol, numerics, points):
+    return jax.vmap(lambda v, t: _args(system, protocol, numerics, v, t))(
+        jnp.asarray(points["v0"]), jnp.asarray(points["T01"])
+    )
+
+
+def _assert_same(a, b):
+    la, lb = jtu.tree_leaves(a), jtu.tree_leaves(b)
+    assert len(la) == len(lb)
+    for x, y in zip(la, lb, strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def _one_piece(q0, args, numerics, monitor):
+    return jax.vmap(
+        lambda q, a: solve_copies(
+            q,
+            a,
+            solver=numerics.solver,
+            monitor=monitor,
+            rtol=numerics.rtol,
+            atol=numerics.atol,
+            max_steps=numerics.max_steps,
+        )
+    )(q0, args)
+
+
+def _in_segments(q0, args, numerics, monitor, steps):
+    kw = {"solver": numerics.solver, "monitor": monitor, "rtol": numerics.rtol}
+    kw["atol"] = numerics.atol
+    start = jax.jit(jax.vmap(lambda q, a: fresh_segments(q, a, **kw)))
+    segment = jax.jit(
+        jax.vmap(
+            lambda s, a: continue_segments(s, a, steps=steps, max_steps=numerics.max_steps, **kw)
+        )
+    )
+    state = start(q0, args)
+    segments = 0
+    while bool(jnp.any(state.code == RUNNING)):
+        state = segment(state, args)
+        segments += 1
+    return jax.vmap(finish_segments)(state), segments
+
+
+@pytest.mark.parametrize("steps", [7, 64, 1000])
+def test_segments_equal_the_solve_in_one_piece(steps):
+    # The nominal solve (one copy, the window monitor) and the twin solve (two copies,
+    # the divergence monitor) in segments of 7, 64 and 1000 steps, against the solve in
+    # one piece: state, accumulators, status and step counts identical bit for bit.
+    system, protocol, numerics = _setup(max_steps=7 * 1000 * 64)
+    args = _batched_args(system, protocol, numerics, POINTS)
+    n = len(POINTS["v0"])
+    single = jnp.broadcast_to(protocol.y0[None], (n, 1, 4))
+    pair = jnp.broadcast_to(protocol.y0[None], (n, 2, 4)).at[:, 1, 0].add(1e-3)
+    for q0, monitor in ((single, nominal_monitor(numerics)), (pair, DivergenceMonitor())):
+        whole = _one_piece(q0, args, numerics, monitor)
+        cut, segments = _in_segments(q0, args, numerics, monitor, steps)
+        assert segments >= int(np.max(whole.num_accepted_steps)) // steps
+        _assert_same(whole.y, cut.y)
+        _assert_same(whole.acc, cut.acc)
+        _assert_same(whole.status, cut.status)
+        _assert_same(whole.num_accepted_steps, cut.num_accepted_steps)
+        assert (np.asarray(cut.status) == 0).all()
+
+
+def test_segments_spend_the_step_budget_as_one_piece():
+    # A budget of 300 steps runs out before t_end: the segmented solve stops at the same
+    # step with the same state and status (max_steps_reached).
+    system, protocol, numerics = _setup(max_steps=300)
+    args = _batched_args(system, protocol, numerics, POINTS)
+    q0 = jnp.broadcast_to(protocol.y0[None], (len(POINTS["v0"]), 1, 4))
+    monitor = nominal_monitor(numerics)
+    whole = _one_piece(q0, args, numerics, monitor)
+    cut, _ = _in_segments(q0, args, numerics, monitor, segment_steps_for(300, 64))
+    assert (np.asarray(whole.status) == 1).all()
+    _assert_same(whole.status, cut.status)
+    _assert_same(whole.y, cut.y)
+    _assert_same(whole.num_accepted_steps, cut.num_accepted_steps)
+
+
+def test_segment_steps_divide_the_budget():
+    assert segment_steps_for(200_000, 64) == 64
+    assert segment_steps_for(200_000, 63) == 50
+    assert segment_steps_for(300, 64) == 60
+    assert segment_steps_for(7, 64) == 7
+    assert segment_steps_for(13, 12) == 1
+    with pytest.raises(ValueError, match="divide"):
+        system, protocol, numerics = _setup(max_steps=300)
+        args = _args(system, protocol, numerics, 1.0, 30.0)
+        monitor = nominal_monitor(numerics)
+        kw = {"solver": numerics.solver, "monitor": monitor}
+        kw |= {"rtol": numerics.rtol, "atol": numerics.atol}
+        state = fresh_segments(protocol.y0[None], args, **kw)
+        continue_segments(state, args, steps=7, max_steps=300, **kw)
+
+
+def _queue(points, order, lanes, padding, numerics, protocol, system):
+    """The queued nominal solves of ``points`` in ``order``, with ``padding`` extra
+    copies of the last point after ``n_valid``; returns their finished states in the
+    original order and the lane statistics."""
+    monitor = nominal_monitor(numerics)
+    kw = {"solver": numerics.solver, "monitor": monitor, "rtol": numerics.rtol}
+    kw["atol"] = numerics.atol
+    ordered = {k: [v[i] for i in order] + [v[order[-1]]] * padding for k, v in points.items()}
+    args = _batched_args(system, protocol, numerics, ordered)
+    starts = jax.vmap(lambda a: fresh_segments(protocol.y0[None], a, **kw))(args)
+    run = jax.jit(
+        lambda s, a: queued_solves(
+            s, a, len(order), lanes=lanes, steps=64, max_steps=numerics.max_steps, **kw
+        )
+    )
+    states, stats = run(starts, args)
+    out = jax.vmap(finish_segments)(states)
+    back = np.argsort(order)
+    return jtu.tree_map(lambda x: np.asarray(x)[: len(order)][back], out), states, stats
+
+
+def test_queue_equals_one_piece_whatever_lanes_and_order():
+    # Twelve points on 3 and on 5 lanes, in grid order and reversed, with padding that
+    # must never be solved: identical to the solves in one piece.
+    system, protocol, numerics = _setup()
+    points = {
+        "v0": list(np.repeat(POINTS["v0"], 2)),
+        "T01": list(np.tile([29.43, 30.0], 6) + np.repeat(np.arange(6.0), 2)),
+    }
+    n = len(points["v0"])
+    args = _batched_args(system, protocol, numerics, points)
+    q0 = jnp.broadcast_to(protocol.y0[None], (n, 1, 4))
+    whole = jtu.tree_map(np.asarray, _one_piece(q0, args, numerics, nominal_monitor(numerics)))
+    for lanes, order in ((3, list(range(n))), (5, list(range(n))[::-1])):
+        got, states, stats = _queue(points, order, lanes, 4, numerics, protocol, system)
+        _assert_same(whole.y, got.y)
+        _assert_same(whole.acc, got.acc)
+        _assert_same(whole.num_accepted_steps, got.num_accepted_steps)
+        # The padding was never solved; every valid solve is counted once.
+        assert (np.asarray(states.steps)[n:] == 0).all()
+        assert int(stats.used_steps) == int(np.asarray(states.steps)[:n].sum())
+        assert int(stats.lane_steps) >= int(stats.used_steps)
+
+
+def test_queue_keeps_lanes_busier_than_chunks():
+    # Lane utilisation (steps used / steps computed) of the queue against chunks of the
+    # same points in the same order: a chunk computes max(steps) per lane.
+    system, protocol, numerics = _setup()
+    rng = np.random.default_rng(3)
+    points = {"v0": list(rng.uniform(0.3, 3.9, 24)), "T01": list(rng.uniform(0, 50, 24))}
+    lanes = 4
+    _, states, stats = _queue(points, list(range(24)), lanes, 0, numerics, protocol, system)
+    steps = np.asarray(states.steps)
+    chunks = steps.sum() / (lanes * steps.reshape(-1, lanes).max(axis=1).sum())
+    queue = int(stats.used_steps) / int(stats.lane_steps)
+    assert queue > chunks
+    assert queue > 0.85
+
+
+@pytest.mark.parametrize(
+    "indicators",
+    [("twin",), ("twin", "maxima"), ("twin", ss.LyapunovExponent(time=30.0)), ("lyapunov",)],
+    ids=["twin", "maxima", "twin+lyapunov", "lyapunov"],
+)
+def test_queued_sweep_equals_chunked_sweep(indicators):
+    # classify_grid through the queue and through chunks (the default): every variable
+    # identical bit for bit, also with a monitoring indicator, an indicator with a solve
+    # of its own, and none that uses the twin solve.
+    kw = {
+        "v0": np.array([0.4, 1.0, 1.4, 2.5, 3.3]),
+        "T01": np.array([0.0, 29.43, 45.0]),
+        "T02": 19.62,
+        "t_end": 40.0,
+        "t_transient": 20.0,
+        "indicators": indicators,
+        "chunk_size": 4,
+    }
+    assert classify_batch(*_setup()[1:], queue=True) is CLASSIFY_QUEUED
+    assert classify_batch(*_setup()[1:]) is CLASSIFY
+    queued = ss.classify_grid(**kw, queue=True)
+    chunked = ss.classify_grid(**kw)
+    assert set(queued.data_vars) == set(chunked.data_vars)
+    for name in queued.data_vars:
+        np.testing.assert_array_equal(queued[name].values, chunked[name].values, err_msg=name)
+    assert (queued.status.values == 0).all()
+
+
+def test_sampled_twin_solve_uses_chunks():
+    # The orbit test samples the twin solve at given times: such a solve is not cut.
+    t_end, t_transient = 40.0, 20.0
+    dt = np.dtype("float64")
+    system = models.TwoMassBelt()
+    protocol = resolve_protocol(Protocol(t_end=t_end, t_transient=t_transient), system, dt)
+    indicators = resolve_indicators(
+        ("twin", "orbit"),
+        t_transient=t_transient,
+        t_end=t_end,
+        dtype=dt,
+    )
+    numerics = resolve_numerics(Numerics(), indicators)
+    assert classify_batch(protocol, numerics, queue=True) is CLASSIFY
