@@ -47,6 +47,8 @@ import _common as C
 import c_compare
 import numpy as np
 
+import stickslip_jax  # noqa: F401  (before JAX starts: one XLA CPU device per core)
+
 
 def _call(chunked: bool, **kw):
     import stickslip_jax as ss
