@@ -36,7 +36,7 @@ __all__ = [
     "segment_steps_for",
 ]
 
-#: ``SegmentState.result`` codes.
+#: ``SegmentState.code`` values: still running, done at ``t_end``, stopped by a failure.
 RUNNING, DONE, FAILED = 0, 1, 2
 
 
