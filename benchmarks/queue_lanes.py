@@ -144,12 +144,9 @@ def part_lanes(out: dict) -> None:
         n = grid.size
         size = chunk_size_for(n, None, 2**30)
         sweep = Sweep(CLASSIFY_QUEUED, context, size, dt, n_points=n)
-        stats: list[dict] = []
         bounds = list(iter_chunks(n, size))
-        t = time.perf_counter()
-        pieces = compute_group(sweep, grid.points, bounds, stats=stats)
-        wall = time.perf_counter() - t
-        stats = []
+        compute_group(sweep, grid.points, bounds)  # compiles
+        stats: list[dict] = []
         t = time.perf_counter()
         pieces = compute_group(sweep, grid.points, bounds, stats=stats)
         wall = time.perf_counter() - t

@@ -1,5 +1,6 @@
 """Test configuration: float64 and strict dtype promotion, as diffrax's test-suite does."""
 
+import equinox as eqx
 import jax
 import pytest
 
@@ -21,3 +22,26 @@ def paper_points():
         "fig12": (3.4, 41.0, 19.62),
         "fig13": (3.3, 29.43, 36.0),
     }
+
+
+#: What the batch functions of the two passes call at trace time, looked up in their
+#: module (``stickslip_jax.sweep._passes``): the chunked form's passes and the queued
+#: form's parts.
+PASS_PARTS = (
+    "nominal_pass",
+    "twin_pass",
+    "nominal_start",
+    "nominal_outputs",
+    "twin_start",
+    "twin_outputs",
+)
+
+
+@pytest.fixture
+def passes_traced_once(monkeypatch):
+    """Every function of ``PASS_PARTS`` may be traced at most once in the test."""
+    import stickslip_jax.sweep._passes as passes_module
+
+    for name in PASS_PARTS:
+        counted = eqx.debug.assert_max_traces(getattr(passes_module, name), max_traces=1)
+        monkeypatch.setattr(passes_module, name, counted)

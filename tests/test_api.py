@@ -219,6 +219,7 @@ def test_main_job_small(tmp_path, capsys):
         ({"twin_components": ("x3",)}, "twin_components"),
         ({"regularisation": 2.0}, "band"),
         ({"chunk_size": 0}, "chunk_size"),
+        ({"queue": "yes"}, "queue"),
         ({"not_a_parameter": 1.0}, "not_a_parameter"),
         ({"T03": 1.0}, "T03"),
     ],

@@ -1,13 +1,11 @@
 """Batching: vmapped equals one-by-one, no recompilation, float32, failure isolation."""
 
-import equinox as eqx
 import jax
 import numpy as np
 import pytest
 import xarray as xr
 
 import stickslip_jax as ss
-import stickslip_jax.sweep._passes as passes_module
 
 V0 = np.array([1.0, 2.5])
 T01 = np.array([0.5, 30.0])
@@ -34,27 +32,12 @@ def test_chunking_does_not_change_results():
         np.testing.assert_array_equal(a[name].values, b[name].values)
 
 
-#: What the batch functions of the two passes call at trace time, looked up in their
-#: module: the chunked form's passes and the queued form's parts.
-PASS_PARTS = (
-    "nominal_pass",
-    "twin_pass",
-    "nominal_start",
-    "nominal_outputs",
-    "twin_start",
-    "twin_outputs",
-)
-
-
-def test_no_recompilation_across_values(monkeypatch):
+def test_no_recompilation_across_values(passes_traced_once):
     # The two passes of a sweep, each traced at most once (nominal_batch and twin_batch
     # look them up in the module at trace time) for three sweeps of 6 points in chunks
     # of 6 with other parameter values, another swept parameter, other protocol numbers,
     # tolerances, band and escape radius: all traced. (A chunk size no other test uses,
     # so that run alone each pass is traced exactly once here.)
-    for name in PASS_PARTS:
-        counted = eqx.debug.assert_max_traces(getattr(passes_module, name), max_traces=1)
-        monkeypatch.setattr(passes_module, name, counted)
     kwargs = {"chunk_size": 6, "T02": 19.62}
     ss.classify_grid(v0=np.array([1.0, 2.0]), T01=np.array([10.0, 20.0, 25.0]), **kwargs)
     ss.classify_grid(v0=np.array([1.5, 3.0, 3.5]), T01=np.array([5.0, 40.0]), **kwargs)

@@ -7,7 +7,6 @@ exact event-driven integrator of ``stickslip_jax.testing`` -- never from the cod
 test.
 """
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -15,7 +14,6 @@ import pytest
 import xarray as xr
 
 import stickslip_jax as ss
-import stickslip_jax.sweep._passes as passes_module
 from stickslip_jax import testing as reference
 from stickslip_jax.indicators import (
     hausdorff_polyline,
@@ -663,24 +661,9 @@ def test_default_output_unchanged(model):
     np.testing.assert_array_equal(ds.chaotic.values.astype(bool), ref["chaotic"])
 
 
-#: What the batch functions of the two passes call at trace time, looked up in their
-#: module: the chunked form's passes and the queued form's parts.
-PASS_PARTS = (
-    "nominal_pass",
-    "twin_pass",
-    "nominal_start",
-    "nominal_outputs",
-    "twin_start",
-    "twin_outputs",
-)
-
-
-def test_no_recompilation_across_values(monkeypatch):
+def test_no_recompilation_across_values(passes_traced_once):
     # The two passes of a sweep, each traced once (nominal_batch and twin_batch look
     # them up in the module at trace time).
-    for name in PASS_PARTS:
-        counted = eqx.debug.assert_max_traces(getattr(passes_module, name), max_traces=1)
-        monkeypatch.setattr(passes_module, name, counted)
     # Short runs; a chunk size no other test uses, so the first call traces once.
     base = {"chunk_size": 3, "T02": 19.62, "t_end": 30.0, "t_transient": 15.0}
     ss.classify_grid(

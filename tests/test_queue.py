@@ -238,6 +238,24 @@ def test_queued_sweep_equals_chunked_sweep(indicators):
     assert (queued.status.values == 0).all()
 
 
+@pytest.mark.parametrize(
+    "system, grid",
+    [
+        (models.SingleMassBelt(), {"v0": np.array([0.3, 0.8, 1.5]), "k": np.array([1.0, 3.0])}),
+        (models.SpringBlockChain(3), {"v0": np.linspace(0.2, 1.5, 5)}),
+    ],
+    ids=["single_mass", "chain3"],
+)
+def test_queued_sweep_equals_chunked_sweep_on_other_systems(system, grid):
+    # One mass and a chain of three blocks: the queue gives the chunks' Dataset.
+    kw = {"t_end": 30.0, "t_transient": 15.0, "chunk_size": 2, **grid}
+    queued = ss.classify_grid(system, **kw, queue=True)
+    chunked = ss.classify_grid(system, **kw)
+    for name in queued.data_vars:
+        np.testing.assert_array_equal(queued[name].values, chunked[name].values, err_msg=name)
+    assert (queued.status.values == 0).all()
+
+
 def test_sampled_twin_solve_uses_chunks():
     # The orbit test samples the twin solve at given times: such a solve is not cut.
     t_end, t_transient = 40.0, 20.0
