@@ -3,8 +3,8 @@
 Parts (``--part``, default all but ``cube``):
 
 - ``section``: the paper's section (``classify_grid()``, 2040 points, full protocol,
-  float64, all devices as a plain call gets them) queued (``queue=True``,
-  ``sweep.CLASSIFY_QUEUED``) and in chunks (the default, ``sweep.CLASSIFY``), and the C
+  float64, all devices as a plain call gets them) queued (the default,
+  ``sweep.CLASSIFY_QUEUED``) and in chunks (``queue=False``, ``sweep.CLASSIFY``), and the C
   reference on
   one core and with OpenMP on every core (``c_reference/stickslip.c``, built by
   ``c_compare.py``), alternated in ``--rounds`` rounds in one process so that all four
@@ -20,7 +20,7 @@ Parts (``--part``, default all but ``cube``):
   256 lanes (``chunk_size``) instead of 128 (median of ``--reps`` steady calls each,
   alternated).
 - ``cube``: the cube v0 x T01 x T02 = 40 x 51 x 51 (104,040 points) called plainly
-  (``classify_grid(v0=..., T01=..., T02=...)``, no store) and queued, wall time, CPU
+  (``classify_grid(v0=..., T01=..., T02=...)``, no store: the queue), wall time, CPU
   time and peak RSS, against the one-core C reference's cost per point on a spread
   sample of the cube (every 5th T01 and T02: 40 x 11 x 11 = 4840 points) times the
   cube's points.
@@ -62,21 +62,21 @@ def part_section(rounds: int, out: dict) -> None:
     exe, exe_omp = c_compare.build(), c_compare.build(openmp=True)
     cores = C.usable_cores()
     first = {}
-    for name, chunked in (("queue", False), ("chunks (default)", True)):
+    for name, chunked in (("queue (default)", False), ("chunks (queue=False)", True)):
         ds, wall, cpu = _call(chunked)
         first[name] = {"first_call_s": wall, "dataset": ds}
     same = all(
         np.array_equal(
-            first["queue"]["dataset"][k].values,
-            first["chunks (default)"]["dataset"][k].values,
+            first["queue (default)"]["dataset"][k].values,
+            first["chunks (queue=False)"]["dataset"][k].values,
             equal_nan=True,
         )
-        for k in first["queue"]["dataset"].data_vars
+        for k in first["queue (default)"]["dataset"].data_vars
     )
-    times = {k: [] for k in ("queue", "chunks (default)", "C 1 core", "C OpenMP")}
+    times = {k: [] for k in ("queue (default)", "chunks (queue=False)", "C 1 core", "C OpenMP")}
     cpus = {k: [] for k in times}
     for r in range(rounds):
-        for name, chunked in (("queue", False), ("chunks (default)", True)):
+        for name, chunked in (("queue (default)", False), ("chunks (queue=False)", True)):
             for _ in range(2):
                 _, wall, cpu = _call(chunked)
                 times[name].append(wall)
@@ -100,7 +100,7 @@ def part_section(rounds: int, out: dict) -> None:
             rows,
         )
     )
-    print(f"queue / chunks: {med['queue'] / med['chunks (default)']:.3f}")
+    print(f"queue / chunks: {med['queue (default)'] / med['chunks (queue=False)']:.3f}")
     print(f"queued and chunked Datasets identical bit for bit: {same}")
     print(
         "first calls (compile + run, no persistent cache): "
@@ -112,7 +112,7 @@ def part_section(rounds: int, out: dict) -> None:
         "medians": med,
         "identical": bool(same),
         "first_call_s": {k: v["first_call_s"] for k, v in first.items()},
-        "n_steps_total": int(first["queue"]["dataset"].n_steps.sum()),
+        "n_steps_total": int(first["queue (default)"]["dataset"].n_steps.sum()),
     }
 
 
@@ -249,7 +249,7 @@ def part_cube(out: dict) -> None:
     per_point = c1["wall_s"] / len(sample)
     n = len(v0) * len(t01) * len(t02)
     t, c = time.perf_counter(), time.process_time()
-    ds = ss.classify_grid(v0=v0, T01=t01, T02=t02, queue=True)
+    ds = ss.classify_grid(v0=v0, T01=t01, T02=t02)  # plainly: the queue, the default
     wall, cpu = time.perf_counter() - t, time.process_time() - c
     rss = C.peak_rss_mib()
     c_cube = per_point * n

@@ -11,6 +11,7 @@ import importlib.metadata
 
 # First: one JAX CPU device per core and a persistent compilation cache (``_setup``).
 from . import _setup as _setup, models as models
+from ._setup import MemoryMapWarning as MemoryMapWarning, keep_memory_maps as keep_memory_maps
 from .api import (
     PAPER_SECTION_T01 as PAPER_SECTION_T01,
     PAPER_SECTION_T02 as PAPER_SECTION_T02,

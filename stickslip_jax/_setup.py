@@ -25,6 +25,19 @@ across processes, so that a new process (a notebook kernel, the next run of a sc
 does not compile the sweep again: ``STICKSLIP_JAX_COMPILATION_CACHE`` is a directory
 (default ``~/.cache/stickslip_jax/jax``) or ``off``; a cache the user configured
 (``jax_compilation_cache_dir`` / ``JAX_COMPILATION_CACHE_DIR``) is kept.
+
+**Memory maps.** On Linux, XLA maps the machine code of every compiled program into the
+process in small pieces (three maps per kernel: about 650 per pass of ``classify_grid``
+on the CPU, 1300 per sweep configuration), and JAX keeps every compiled program of a
+process; a process may hold at most ``vm.max_map_count`` maps (65530 by default), and
+past it XLA's next compilation dies of a segmentation fault. So that a long notebook
+session or test run that compiles many configurations does not crash,
+:func:`keep_memory_maps` (called by ``classify_grid`` and ``simulate`` before they
+compile) clears JAX's caches of compiled programs (``jax.clear_caches()``) when the
+process holds more than ``MAP_SHARE`` of its limit, with a :class:`MemoryMapWarning`
+once; the programs compile again when next used (from the persistent compilation
+cache, when it is on). Raising the limit (``sysctl -w vm.max_map_count=262144``) keeps
+more of them.
 """
 
 from __future__ import annotations
@@ -35,12 +48,31 @@ from pathlib import Path
 
 import jax
 
-__all__ = ["CACHE_ENV", "CPU_DEVICES_ENV", "available_cores", "configure"]
+__all__ = [
+    "CACHE_ENV",
+    "CPU_DEVICES_ENV",
+    "MAP_SHARE",
+    "MemoryMapWarning",
+    "available_cores",
+    "configure",
+    "keep_memory_maps",
+    "memory_maps",
+]
 
 CPU_DEVICES_ENV = "STICKSLIP_JAX_CPU_DEVICES"
 CACHE_ENV = "STICKSLIP_JAX_COMPILATION_CACHE"
 _FLAG = "--xla_force_host_platform_device_count"
 _warned = False
+_warned_maps = False
+
+#: Share of the process's limit of memory maps (``vm.max_map_count``) above which
+#: :func:`keep_memory_maps` clears JAX's caches of compiled programs.
+MAP_SHARE: float = 0.75
+
+
+class MemoryMapWarning(RuntimeWarning):
+    """JAX's compiled programs came close to the process's limit of memory maps, and
+    JAX's caches were cleared (see :func:`keep_memory_maps`)."""
 
 
 def available_cores() -> int:
@@ -111,6 +143,42 @@ def configure_compilation_cache() -> None:
     except OSError:
         return  # no writable cache: compile as usual
     jax.config.update("jax_compilation_cache_dir", str(path))
+
+
+def memory_maps() -> tuple[int, int] | None:
+    """``(maps, limit)``: the memory maps this process holds and ``vm.max_map_count``
+    (Linux); ``None`` where they cannot be read."""
+    try:
+        with open("/proc/self/maps", "rb") as f:
+            used = f.read().count(b"\n")
+        with open("/proc/sys/vm/max_map_count") as f:
+            limit = int(f.read())
+    except (OSError, ValueError):
+        return None
+    return used, limit
+
+
+def keep_memory_maps(share: float = MAP_SHARE) -> bool:
+    """Clear JAX's caches of compiled programs (``jax.clear_caches()``) if this process
+    holds more than ``share`` of its limit of memory maps (see the module docstring);
+    returns whether it did. Call it outside any JAX transformation."""
+    global _warned_maps
+    maps = memory_maps()
+    if maps is None or maps[0] <= share * maps[1]:
+        return False
+    used, limit = maps
+    jax.clear_caches()
+    if not _warned_maps:
+        _warned_maps = True
+        warnings.warn(
+            f"JAX's compiled programs hold {used} of this process's {limit} memory maps "
+            "(vm.max_map_count); past the limit XLA's next compilation crashes. JAX's "
+            "caches were cleared (programs compile again when next used). To keep more "
+            "of them, raise the limit: `sudo sysctl -w vm.max_map_count=262144`.",
+            MemoryMapWarning,
+            stacklevel=3,
+        )
+    return True
 
 
 def configure() -> None:

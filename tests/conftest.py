@@ -41,6 +41,11 @@ PASS_PARTS = (
 def passes_traced_once(monkeypatch):
     """Every function of ``PASS_PARTS`` may be traced at most once in the test."""
     import stickslip_jax.sweep._passes as passes_module
+    from stickslip_jax import keep_memory_maps
+
+    # Room for the test's programs, so that ``classify_grid`` does not clear JAX's caches
+    # (and trace again) in the middle of the test.
+    keep_memory_maps(share=0.5)
 
     for name in PASS_PARTS:
         counted = eqx.debug.assert_max_traces(getattr(passes_module, name), max_traces=1)

@@ -4,9 +4,11 @@ The reference is the library's solve in one piece (``solve_copies``, whose agree
 with the exact event-driven solution the other tests check): cutting a solve into
 segments, moving it between lanes or reordering the queue must not change a bit.
 
-All ``slow``: the queue is experimental (``Execution(queue=True)``); full test runs that
-compiled its programs crashed inside XLA (benchmarks/RESULTS.md, section R), so the
-default run does not compile them.
+The queue is ``classify_grid``'s default (``Execution(queue=True)``), so the default
+run's tests of ``classify_grid`` (against the exact event-driven solution, across
+batches, orders and devices) are tests of the queue; here the parts, and the sweep
+against chunks (``queue=False``). All ``slow`` except the sweep against chunks on the
+paper's system.
 """
 
 import jax
@@ -33,8 +35,6 @@ from stickslip_jax.numerics import (
 )
 from stickslip_jax.numerics._segments import RUNNING
 from stickslip_jax.sweep import CLASSIFY, CLASSIFY_QUEUED, classify_batch
-
-pytestmark = pytest.mark.slow
 
 #: Points of the paper's section (T02 = 19.62): stick-slip, chaotic, slip-slip, and
 #: T01 = 0 (no friction on the first mass).
@@ -99,6 +99,7 @@ def _in_segments(q0, args, numerics, monitor, steps):
     return jax.vmap(finish_segments)(state), segments
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("steps", [7, 64, 1000])
 def test_segments_equal_the_solve_in_one_piece(steps):
     # The nominal solve (one copy, the window monitor) and the twin solve (two copies,
@@ -120,6 +121,7 @@ def test_segments_equal_the_solve_in_one_piece(steps):
         assert (np.asarray(cut.status) == 0).all()
 
 
+@pytest.mark.slow
 def test_segments_spend_the_step_budget_as_one_piece():
     # A budget of 300 steps runs out before t_end: the segmented solve stops at the same
     # step with the same state and status (max_steps_reached).
@@ -135,6 +137,7 @@ def test_segments_spend_the_step_budget_as_one_piece():
     _assert_same(whole.num_accepted_steps, cut.num_accepted_steps)
 
 
+@pytest.mark.slow
 def test_segment_steps_divide_the_budget():
     assert segment_steps_for(200_000, 64) == 64
     assert segment_steps_for(200_000, 63) == 50
@@ -172,6 +175,7 @@ def _queue(points, order, lanes, padding, numerics, protocol, system):
     return jtu.tree_map(lambda x: np.asarray(x)[: len(order)][back], out), states, stats
 
 
+@pytest.mark.slow
 def test_queue_equals_one_piece_whatever_lanes_and_order():
     # Twelve points on 3 and on 5 lanes, in grid order and reversed, with padding that
     # must never be solved: identical to the solves in one piece.
@@ -195,6 +199,20 @@ def test_queue_equals_one_piece_whatever_lanes_and_order():
         assert int(stats.lane_steps) >= int(stats.used_steps)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("v0", [1.4, [1.4, 2.0]], ids=["one_point", "one_lane"])
+def test_queue_of_one_solve_or_on_one_lane_equals_chunks(v0):
+    # A queue of one solve, or on one lane, compiles to other arithmetic unless padded
+    # to two lanes (measured at the paper's point of fig. 11a: 6293 nominal steps
+    # against 6304): the same results as chunks.
+    kw = {"v0": v0, "T01": 29.43, "T02": 40.0, "chunk_size": 1}
+    queued = ss.classify_grid(**kw)
+    chunked = ss.classify_grid(**kw, queue=False)
+    for name in queued.data_vars:
+        np.testing.assert_array_equal(queued[name].values, chunked[name].values, err_msg=name)
+
+
+@pytest.mark.slow
 def test_queue_keeps_lanes_busier_than_chunks():
     # Lane utilisation (steps used / steps computed) of the queue against chunks of the
     # same points in the same order: a chunk computes max(steps) per lane.
@@ -212,11 +230,17 @@ def test_queue_keeps_lanes_busier_than_chunks():
 
 @pytest.mark.parametrize(
     "indicators",
-    [("twin",), ("twin", "maxima"), ("twin", ss.LyapunovExponent(time=30.0)), ("lyapunov",)],
-    ids=["twin", "maxima", "twin+lyapunov", "lyapunov"],
+    [
+        pytest.param(("twin",), id="twin"),
+        pytest.param(("twin", "maxima"), id="maxima", marks=pytest.mark.slow),
+        pytest.param(
+            ("twin", ss.LyapunovExponent(time=30.0)), id="twin+lyapunov", marks=pytest.mark.slow
+        ),
+        pytest.param(("lyapunov",), id="lyapunov", marks=pytest.mark.slow),
+    ],
 )
 def test_queued_sweep_equals_chunked_sweep(indicators):
-    # classify_grid through the queue and through chunks (the default): every variable
+    # classify_grid through the queue (the default) and through chunks: every variable
     # identical bit for bit, also with a monitoring indicator, an indicator with a solve
     # of its own, and none that uses the twin solve.
     kw = {
@@ -228,10 +252,10 @@ def test_queued_sweep_equals_chunked_sweep(indicators):
         "indicators": indicators,
         "chunk_size": 4,
     }
-    assert classify_batch(*_setup()[1:], queue=True) is CLASSIFY_QUEUED
-    assert classify_batch(*_setup()[1:]) is CLASSIFY
-    queued = ss.classify_grid(**kw, queue=True)
-    chunked = ss.classify_grid(**kw)
+    assert classify_batch(*_setup()[1:]) is CLASSIFY_QUEUED
+    assert classify_batch(*_setup()[1:], queue=False) is CLASSIFY
+    queued = ss.classify_grid(**kw)
+    chunked = ss.classify_grid(**kw, queue=False)
     assert set(queued.data_vars) == set(chunked.data_vars)
     for name in queued.data_vars:
         np.testing.assert_array_equal(queued[name].values, chunked[name].values, err_msg=name)
@@ -246,16 +270,18 @@ def test_queued_sweep_equals_chunked_sweep(indicators):
     ],
     ids=["single_mass", "chain3"],
 )
+@pytest.mark.slow
 def test_queued_sweep_equals_chunked_sweep_on_other_systems(system, grid):
     # One mass and a chain of three blocks: the queue gives the chunks' Dataset.
     kw = {"t_end": 30.0, "t_transient": 15.0, "chunk_size": 2, **grid}
-    queued = ss.classify_grid(system, **kw, queue=True)
-    chunked = ss.classify_grid(system, **kw)
+    queued = ss.classify_grid(system, **kw)
+    chunked = ss.classify_grid(system, **kw, queue=False)
     for name in queued.data_vars:
         np.testing.assert_array_equal(queued[name].values, chunked[name].values, err_msg=name)
     assert (queued.status.values == 0).all()
 
 
+@pytest.mark.slow
 def test_sampled_twin_solve_uses_chunks():
     # The orbit test samples the twin solve at given times: such a solve is not cut.
     t_end, t_transient = 40.0, 20.0

@@ -1,12 +1,19 @@
 """The package's JAX setup at import: one CPU device per core, the opt-outs, the warning
-when JAX started first, and the persistent compilation cache (fresh processes)."""
+when JAX started first, and the persistent compilation cache (fresh processes); the
+process's memory maps kept below their limit."""
 
+import mmap
 import os
 import subprocess
 import sys
+import warnings
+from pathlib import Path
 
+import jax
 import pytest
 
+import stickslip_jax as ss
+from stickslip_jax import _setup
 from stickslip_jax._setup import available_cores
 
 CORES = available_cores()
@@ -77,3 +84,39 @@ def test_compilation_cache(tmp_path):
     assert _run(code, STICKSLIP_JAX_COMPILATION_CACHE="off").stdout.strip() == "None"
     mine = _run(code, JAX_COMPILATION_CACHE_DIR=str(tmp_path / "mine"))
     assert mine.stdout.strip() == str(tmp_path / "mine")
+
+
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="Linux only")
+def test_memory_maps_counts_the_process_maps():
+    # A new mapping with its own protection is one more map of the process.
+    used, limit = _setup.memory_maps()
+    assert 0 < used < limit
+    with mmap.mmap(-1, 3 * mmap.PAGESIZE, prot=mmap.PROT_READ) as m:
+        more, _ = _setup.memory_maps()
+        assert more >= used + 1
+        del m
+
+
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="Linux only")
+def test_keep_memory_maps_clears_jax_caches_near_the_limit(monkeypatch):
+    # Above the share of the limit JAX's caches are cleared (a jitted function is traced
+    # again), with one warning; below it nothing happens.
+    monkeypatch.setattr(_setup, "_warned_maps", False)
+    traces = []
+
+    @jax.jit
+    def f(x):
+        traces.append(1)
+        return x + 1
+
+    f(1.0)
+    assert not ss.keep_memory_maps(share=1.0)
+    f(1.0)
+    assert len(traces) == 1
+    with pytest.warns(ss.MemoryMapWarning, match="vm.max_map_count"):
+        assert ss.keep_memory_maps(share=0.0)
+    f(1.0)
+    assert len(traces) == 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert ss.keep_memory_maps(share=0.0)  # cleared again, warned only once

@@ -1,6 +1,6 @@
-"""All local devices: chunks shared between two (forced) CPU devices give the results of
-one device. Multi-device runs happen in a subprocess with
-``XLA_FLAGS=--xla_force_host_platform_device_count=2``."""
+"""All local devices: chunks shared between two (forced) CPU devices, and the queue of
+solves as one program over both, give the results of one device. Multi-device runs
+happen in a subprocess with ``XLA_FLAGS=--xla_force_host_platform_device_count=2``."""
 
 import json
 import os
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import stickslip_jax as ss
-from stickslip_jax.sweep import batch_runner, chunk_size_for, nominal_batch
+from stickslip_jax.sweep import batch_runner, chunk_size_for, nominal_batch, sharded_call
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -45,8 +45,8 @@ SCRIPT = textwrap.dedent(
     from stickslip_jax.indicators import resolve_indicators
     from stickslip_jax.numerics import Numerics, Protocol, resolve_numerics, resolve_protocol
     from stickslip_jax.sweep import (
-        CLASSIFY, Sweep, batch_runner, chunk_size_for, make_grid, nominal_batch, run_chunks,
-        template_of)
+        CLASSIFY, CLASSIFY_QUEUED, Sweep, batch_runner, chunk_size_for, make_grid,
+        nominal_batch, run_chunks, sharded_call, template_of)
 
     kw, sim, store = json.loads(sys.argv[1]), json.loads(sys.argv[2]), sys.argv[3]
     kw["indicators"] = ("twin", ss.EnsembleTest(n_twins=kw.pop("n_twins")))
@@ -80,7 +80,17 @@ SCRIPT = textwrap.dedent(
     else:
         raise AssertionError("no error")
 
-    # The chunk loop on one device and on both: bitwise the same.
+    # One program over both devices: device d computes fn(stacked[d], *context), under
+    # the caller's x64 setting; the context's arrays replicated, its numbers static.
+    call = sharded_call(lambda b, p, n: {"y": b["x"] * p + n, "n": b["n"] + 1}, devices)
+    assert call is sharded_call(call.fn, devices) and call.n_devices == 2
+    with jax.enable_x64(True):
+        out = call({"x": np.arange(4.0).reshape(2, 2), "n": np.array([3, 5], np.int32)},
+                   (2.0, np.ones(2)))
+    assert out["y"].tolist() == [[1.0, 3.0], [5.0, 7.0]], out
+    assert out["y"].dtype == np.float64 and out["n"].tolist() == [4, 6]
+
+    # The chunk loop and the queue of solves on one device and on both: bitwise the same.
     dt = np.dtype("float64")
     system = models.TwoMassBelt()
     grid = make_grid(system, {k: kw[k] for k in ("v0", "T01", "T02")})
@@ -94,10 +104,16 @@ SCRIPT = textwrap.dedent(
         context = (template_of(system), protocol, numerics)
         one = run_chunks(Sweep(CLASSIFY, context, size, dt, devices[:1]), grid.points)
         two = run_chunks(Sweep(CLASSIFY, context, size, dt), grid.points)
+        queued = [
+            run_chunks(Sweep(CLASSIFY_QUEUED, context, size, dt, d, grid.size), grid.points)
+            for d in (devices[:1], None)
+        ]
     assert one["maxima"].shape[1:] == (2, 32) and (one["n_maxima"] > 0).all()
     for name in one:
         assert one[name].dtype == two[name].dtype, name
         assert np.array_equal(one[name], two[name], equal_nan=True), name
+        for q in queued:
+            assert np.array_equal(one[name], q[name], equal_nan=True), name
 
     ds = ss.classify_grid(**kw)
     stored = ss.classify_grid(**kw, store=store)
@@ -156,3 +172,5 @@ def test_single_device_runner():
     assert runner.map([], ()) == []
     with pytest.raises(ValueError, match="at least one"):
         batch_runner(nominal_batch, devices=[])
+    with pytest.raises(ValueError, match="at least one"):
+        sharded_call(nominal_batch, devices=[])

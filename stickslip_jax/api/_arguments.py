@@ -41,11 +41,13 @@ class Execution(eqx.Module):
     - ``memory_budget = 2**30``: bytes per device for the default chunk size.
     - ``process_index``, ``process_count``, ``wait``: split a sweep between processes
       sharing a ``store`` (see :func:`~stickslip_jax.classify_grid`).
-    - ``queue = False``: *experimental*; run each pass of ``classify_grid`` as a queue
-      of solves per device (a lane takes the next point as soon as its solve is done,
-      instead of waiting for the slowest point of its chunk): the same results bit for
-      bit, 0.71x the time of the section. Not the default: test runs that compiled it
-      crashed inside XLA (benchmarks/RESULTS.md, section R).
+    - ``queue = True``: run each pass of ``classify_grid`` as a queue of solves per
+      device: a lane takes the next point as soon as its solve is done instead of
+      waiting for the slowest point of its chunk (``sweep.CLASSIFY_QUEUED``, one
+      program over all devices). ``False``: chunks (``sweep.CLASSIFY``). The results
+      are the same bit for bit; the queue took 0.71-0.84x the time of the chunks on the
+      paper's section (benchmarks/RESULTS.md, sections R and S). A sweep whose
+      indicators sample the twin solve at given times (the orbit test) uses chunks.
     """
 
     chunk_size: int | None = None
@@ -53,7 +55,7 @@ class Execution(eqx.Module):
     process_index: int | None = None
     process_count: int | None = None
     wait: float | None = None
-    queue: bool = False
+    queue: bool = True
 
     def __check_init__(self):
         cs = self.chunk_size

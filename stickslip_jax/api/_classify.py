@@ -6,6 +6,7 @@ import jax
 import numpy as np
 import xarray as xr
 
+from .._setup import keep_memory_maps
 from ..indicators import CORE_VARIABLES, indicators_config, resolve_indicators
 from ..io import build_dataset, grid_metadata, run_with_store, store_config, variable_to_json
 from ..models import AbstractBeltSystem
@@ -155,11 +156,11 @@ def classify_grid(
       it needs); the result is the local run's, bit for bit, even when a worker dies
       mid-sweep (its tasks are run again). Needs ``stickslip_jax[distributed]``.
 
-    The chunks are shared between all local JAX devices, each running whole on the
-    first free one; a point's result does not depend on its chunk, the order or the
-    devices (bit for bit, up to 256 points per chunk on a CPU). With ``queue=True``
-    (experimental, see :class:`~stickslip_jax.Execution`) each pass is a queue of
-    solves per device instead, with the same results.
+    Each pass runs as one queue of solves per local JAX device, ``chunk_size`` lanes
+    each (a lane takes the next point as soon as its solve is done; see
+    :class:`~stickslip_jax.Execution`, ``queue=False`` for chunks); a point's result
+    does not depend on its lanes, the order or the devices (bit for bit, up to 256
+    points per chunk on a CPU).
 
     **Returns** an ``xarray.Dataset`` with dims named after the swept parameters and
     ``oscillator = 1..n``: per point and oscillator ``amplitude`` [m],
@@ -205,6 +206,7 @@ def classify_grid(
             "Zarr store: give store='....zarr' as well."
         )
     reserved = [v.name for v in CORE_VARIABLES]
+    keep_memory_maps()  # before compiling: far enough from the process's limit
 
     with jax.enable_x64(dt == np.float64):
         rprot = resolve_protocol(prot, system, dt)

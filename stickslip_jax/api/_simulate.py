@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
+from .._setup import keep_memory_maps
 from ..indicators import CORE_VARIABLES, make_args
 from ..io import global_attrs, grid_metadata, parameter_coords
 from ..models import AbstractBeltSystem, with_parameters
@@ -130,6 +131,7 @@ def simulate(
     ('oscillator', 'time')
     """
     system = system_argument(system, "simulate")
+    keep_memory_maps()  # before compiling: far enough from the process's limit
     defaults = None
     if protocol is None and "t_transient" not in parameters:
         defaults = {"t_transient": 0.5 * float(parameters.get("t_end", 120.0))}

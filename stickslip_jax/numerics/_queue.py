@@ -12,6 +12,7 @@ depend on the number of lanes, the order of the queue or which lane takes which 
 
 from __future__ import annotations
 
+import functools
 import math
 
 import equinox as eqx
@@ -81,6 +82,14 @@ class _Packing:
         return jtu.tree_unflatten(self.treedef, leaves)
 
 
+#: The fewest lanes a queue runs on (a queue of fewer solves is padded).
+MIN_LANES: int = 2
+
+
+def _repeat_last(a: Array, rows: int) -> Array:
+    return jnp.concatenate([a, jnp.repeat(a[-1:], rows, axis=0)])
+
+
 def queued_solves(
     starts: SegmentState,
     args: Args,
@@ -102,12 +111,30 @@ def queued_solves(
     - ``n_valid``: only the first ``n_valid`` solves are run (the rest is padding, so a
       queue of any length up to ``P`` reuses one compiled function); the states of the
       others are returned as they came.
-    - ``lanes``: solves side by side (vmapped); ``steps``: steps per segment, a divisor
+    - ``lanes``: solves side by side (vmapped; at least :data:`MIN_LANES`, so that a
+      solve's result does not depend on its lanes); ``steps``: steps per segment, a divisor
       of ``max_steps``; ``solver``, ``monitor``, ``rtol``, ``atol`` as in
       :func:`~stickslip_jax.numerics.solve_copies`.
     """
     size = jtu.tree_leaves(starts)[0].shape[0]
-    lanes = min(lanes, size)
+    if size < MIN_LANES:
+        # One lane compiles to other arithmetic (fig. 11a's nominal solve: 6293 steps
+        # against 6304 on 2 or more lanes and in chunks of any size): a padded second.
+        grow = functools.partial(_repeat_last, rows=MIN_LANES - size)
+        out, stats = queued_solves(
+            jtu.tree_map(grow, starts),
+            jtu.tree_map(grow, args),
+            jnp.minimum(jnp.asarray(n_valid, jnp.int32), size),
+            lanes=MIN_LANES,
+            steps=steps,
+            max_steps=max_steps,
+            solver=solver,
+            monitor=monitor,
+            rtol=rtol,
+            atol=atol,
+        )
+        return jtu.tree_map(lambda a: a[:size], out), stats
+    lanes = max(min(lanes, size), MIN_LANES)
     n_valid = jnp.minimum(jnp.asarray(n_valid, jnp.int32), size)
     counter = jnp.int64 if jax.config.jax_enable_x64 else jnp.int32
 
@@ -142,7 +169,9 @@ def queued_solves(
         (args_f[index], args_i[index]),
         point,
         jnp.minimum(jnp.asarray(lanes, jnp.int32), n_valid),
-        (start_f, start_i),
+        # The finished solves, and a spare last row that takes the other lanes' writes
+        # (no index out of range, so no scatter relies on dropping one).
+        tuple(_repeat_last(a, 1) for a in (start_f, start_i)),
         jnp.zeros((), counter),
         jnp.zeros((), counter),
     )
@@ -159,9 +188,11 @@ def queued_solves(
         used = used + jnp.sum(taken, dtype=counter)
         done = (after.code != RUNNING) & (point >= 0)
         lane = states.pack(after)
-        # Store the finished solves (out-of-range rows are dropped).
+        # Store the finished solves; the running lanes write the spare row.
         rows = jnp.where(done, point, size)
-        out = tuple(o.at[rows].set(x, mode="drop") for o, x in zip(out, lane, strict=True))
+        out = tuple(
+            o.at[rows].set(x, mode="promise_in_bounds") for o, x in zip(out, lane, strict=True)
+        )
         # The next solves of the queue, in lane order.
         candidate = following + jnp.cumsum(done, dtype=jnp.int32) - 1
         refill = done & (candidate < n_valid)
@@ -178,4 +209,5 @@ def queued_solves(
         return lane, lane_args, point, following, out, lane_steps, used
 
     *_, out, lane_steps, used = jax.lax.while_loop(cond, body, carry)
+    out = tuple(o[:size] for o in out)
     return states.unpack(*out), QueueStats(lane_steps=lane_steps, used_steps=used)

@@ -22,6 +22,7 @@ from ._devices import (
     BatchRunner as BatchRunner,
     batch_runner as batch_runner,
     default_devices as default_devices,
+    sharded_call as sharded_call,
 )
 from ._grid import Grid as Grid, make_grid as make_grid, template_of as template_of
 from ._passes import (

@@ -9,22 +9,22 @@ lane rebuilds its system from the ``template`` (see
 :func:`~stickslip_jax.sweep.template_of`); parameter values, protocol numbers and
 tolerances are traced, so changing them never recompiles.
 
-``classify_grid`` runs in two passes (:data:`~stickslip_jax.sweep.CLASSIFY`), over
-groups of up to ``SORT_GROUP_CHUNKS`` chunks per local device: first
-:func:`~stickslip_jax.indicators.nominal_pass` chunk by chunk, then
-:func:`~stickslip_jax.indicators.twin_pass` over the same points **sorted by the
-nominal solve's step count**. A vmapped adaptive solve steps every lane until the
-slowest one finishes, and the twin solve's step count follows the nominal one's
-(correlation 0.98 on the paper's section), so sorted chunks waste fewer lane-steps:
-lane utilisation of the twin pass 0.75 -> 0.83 on the section (benchmarks/RESULTS.md,
-section A). A point's result does not depend on its chunk (see ``CPU_CHUNK_POINTS``),
-so the order changes no result, bit for bit. With ``Execution(queue=True)``
-(experimental, :data:`~stickslip_jax.sweep.CLASSIFY_QUEUED`) each pass is one queue
-of solves per device instead (``_passes.py``; :func:`_queued_group`).
+``classify_grid`` runs in two passes over groups of up to ``SORT_GROUP_CHUNKS`` chunks
+per local device: first :func:`~stickslip_jax.indicators.nominal_pass` of every point,
+then :func:`~stickslip_jax.indicators.twin_pass` over the same points **sorted by the
+nominal solve's step count** (the twin solve's step count follows the nominal one's,
+correlation 0.98 on the paper's section). By default
+(:data:`~stickslip_jax.sweep.CLASSIFY_QUEUED`) each pass is one queue of solves per
+device, the twin queue most expensive first (``_passes.py``; :func:`_queued_group`),
+and all devices run one program (``_devices.sharded_call``). With ``queue=False``
+(:data:`~stickslip_jax.sweep.CLASSIFY`) the passes run chunk by chunk: a vmapped
+adaptive solve steps every lane until the slowest one finishes, and sorted chunks waste
+fewer lane-steps (utilisation of the twin pass 0.75 -> 0.83, benchmarks/RESULTS.md,
+section A); the chunks of a group are shared between the devices, each computed whole
+on the first free one (``_devices.BatchRunner``). A point's result does not depend on
+its chunk or lanes (see ``CPU_CHUNK_POINTS``), so the order changes no result, bit for
+bit.
 
-With more than one local JAX device, the chunks of a group are shared between all of
-them, each chunk computed whole on the first free device (see ``_devices.py``); the
-queues deal the group's points to the devices in turn.
 Streaming the chunks to a store is ``stickslip_jax.io``'s part (:func:`compute_group`
 is its entry point).
 """
@@ -36,12 +36,11 @@ import math
 from collections.abc import Callable, Sequence
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from . import _passes
 from ._chunks import Outputs, chunk_values, concat, groups, iter_chunks, pad
-from ._devices import batch_runner, default_devices
+from ._devices import batch_runner, default_devices, sharded_call
 from ._passes import QueueBatch, TwoPassBatch
 from ._progress import Progress, format_counts
 
@@ -273,43 +272,44 @@ def compute_group(sweep: Sweep, points, bounds, report=None, stats=None) -> list
 def _queued_group(sweep: Sweep, sub: dict, progress: _GroupProgress, stats) -> dict:
     """Both passes of a queued :class:`TwoPassBatch` over the points ``sub``.
 
-    Each pass deals the points to the devices in turn (device ``d`` of ``D`` takes
-    points ``d, d + D, ...``), one queue per device: the first pass in the given order,
-    the second sorted by ``order_by``, the most expensive first, so that a queue ends
-    with its cheapest solves (a lane that finishes last then waits least).
+    Each pass is one program over all the devices (:func:`sharded_call`) that deals the
+    points to them in turn (device ``d`` of ``D`` takes points ``d, d + D, ...``), one
+    queue per device: the first pass in the given order, the second sorted by
+    ``order_by``, the most expensive first, so that a queue ends with its cheapest
+    solves (a lane that finishes last then waits least).
     """
     fn = sweep.fn
-    first_runner, second_runner = sweep.runners
+    first_call, second_call = (sharded_call(f, sweep.devices) for f in (fn.first, fn.second))
+    n_devices = first_call.n_devices
     n = len(next(iter(sub.values())))
     size = sweep.queue_points(n)
 
-    def run(runner, order, share, last_pass, extra, name):
-        queues = [order[d :: runner.n_devices] for d in range(min(runner.n_devices, n))]
-        batches = []
-        for q in queues:
-            values = {
-                k: jnp.asarray(pad(np.asarray(v)[q], size), dtype=sweep.dtype)
-                for k, v in sub.items()
-            }
-            more = None if extra is None else {k: pad(v[q], size) for k, v in extra.items()}
-            n_valid = jnp.asarray(len(q), jnp.int32)
-            lanes, steps = sweep.chunk_size, _passes.SEGMENT_STEPS
-            batches.append(QueueBatch(values, more, n_valid, lanes, steps))
+    def stack(arrays, queues, dtype=None):
+        # A device without points gets a copy of the first one (``n_valid`` 0).
+        rows = [pad(np.asarray(arrays)[q if len(q) else [0]], size) for q in queues]
+        return np.stack(rows) if dtype is None else np.stack(rows).astype(dtype)
+
+    def run(call, order, share, last_pass, extra, name):
+        queues = [order[d::n_devices] for d in range(n_devices)]
+        values = {k: stack(v, queues, sweep.dtype) for k, v in sub.items()}
+        more = None if extra is None else {k: stack(v, queues) for k, v in extra.items()}
+        n_valid = np.asarray([len(q) for q in queues], np.int32)
+        batch = QueueBatch(values, more, n_valid, sweep.chunk_size, _passes.SEGMENT_STEPS)
+        out, st = call(batch, sweep.context)
         on_batch = progress([(0, len(q)) for q in queues], share, last_pass=last_pass)
-        outs = runner.map(batches, sweep.context, on_batch=on_batch)
-        result = {}
-        for q, (out, st) in zip(queues, outs, strict=True):
+        result = {k: np.empty((n, *v.shape[2:]), v.dtype) for k, v in out.items()}
+        for d, q in enumerate(queues):
             for k, v in out.items():
-                if k not in result:
-                    result[k] = np.empty((n, *v.shape[1:]), v.dtype)
-                result[k][q] = v[: len(q)]
-            if stats is not None:
-                stats.append({"pass": name, **{k: int(v) for k, v in st.items()}})
+                result[k][q] = v[d, : len(q)]
+            if stats is not None and len(q):
+                stats.append({"pass": name, **{k: int(v[d]) for k, v in st.items()}})
+            if on_batch is not None:
+                on_batch(d)
         return result
 
-    first = run(first_runner, np.arange(n), FIRST_PASS_SHARE, False, None, "first")
+    first = run(first_call, np.arange(n), FIRST_PASS_SHARE, False, None, "first")
     order = np.argsort(first[fn.order_by], kind="stable")[::-1]
-    return run(second_runner, order, 1.0 - FIRST_PASS_SHARE, True, first, "second")
+    return run(second_call, order, 1.0 - FIRST_PASS_SHARE, True, first, "second")
 
 
 def run_chunks(

@@ -10,6 +10,12 @@ library before): on the paper's section with two XLA CPU devices the queue alone
 1.10x faster than the split (benchmarks/RESULTS.md, section A). Every chunk is computed
 exactly as on one device, so the results are identical, bit for bit.
 
+A queue of solves (``Execution(queue=True)``) is instead one program over all the
+devices (:func:`sharded_call`, ``jax.shard_map``): each device runs its own queue, and a
+queue keeps its lanes busy until its last solves, so the devices finish together
+without a chunk queue. One program is compiled once for all devices (the worker threads
+compile one executable per device).
+
 Inside ``jax.default_device(d)`` only ``d`` is used. Multi-host: each process uses its
 own ``jax.local_devices()`` only; the sweep itself is split between processes by chunk
 ownership in the store (see ``stickslip_jax.io``), so no cross-host communication
@@ -24,10 +30,13 @@ import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import equinox as eqx
 import jax
+import jax.tree_util as jtu
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["BatchRunner", "batch_runner", "default_devices"]
+__all__ = ["BatchRunner", "batch_runner", "default_devices", "sharded_call"]
 
 #: Seconds between two looks of the calling thread at its workers (so that a
 #: KeyboardInterrupt is seen while the devices compute).
@@ -165,3 +174,65 @@ def batch_runner(fn: Callable, devices: Sequence[jax.Device] | None = None) -> B
     if not devs:
         raise ValueError("`devices` must name at least one JAX device.")
     return _cached_runner(fn, devs)
+
+
+#: The mesh axis of :func:`sharded_call`: one entry per device.
+DEVICE_AXIS = "devices"
+
+
+class _ShardedCall:
+    """``fn`` once per device in one compiled program; see :func:`sharded_call`."""
+
+    def __init__(self, fn: Callable, devices: tuple[jax.Device, ...]):
+        self.fn = fn
+        self.devices = devices
+        self.n_devices = len(devices)
+        self.mesh = Mesh(np.asarray(devices, dtype=object), (DEVICE_AXIS,))
+        self.call = eqx.filter_jit(self._program)
+
+    def _program(self, stacked, context):
+        # Arrays of the context are replicated; its other leaves (static numbers,
+        # functions) stay in the closure, as ``fn``'s own jit would keep them.
+        dynamic, static = eqx.partition(context, eqx.is_array)
+        fn = self.fn
+
+        def per_device(batch, arrays):
+            one = jtu.tree_map(lambda a: a[0], batch)
+            out = fn(one, *eqx.combine(arrays, static))
+            return jtu.tree_map(lambda a: a[None], out)
+
+        spec = PartitionSpec(DEVICE_AXIS)
+        return jax.shard_map(
+            per_device,
+            mesh=self.mesh,
+            in_specs=(spec, PartitionSpec()),
+            out_specs=spec,
+            check_vma=False,
+        )(stacked, dynamic)
+
+    def __call__(self, stacked: Any, context: tuple) -> Any:
+        sharding = NamedSharding(self.mesh, PartitionSpec(DEVICE_AXIS))
+        placed = jtu.tree_map(lambda a: jax.device_put(a, sharding), stacked)
+        return _to_numpy(self.call(placed, context))
+
+
+@functools.lru_cache(maxsize=32)
+def _cached_sharded(fn: Callable, devices: tuple[jax.Device, ...]) -> _ShardedCall:
+    return _ShardedCall(fn, devices)
+
+
+def sharded_call(fn: Callable, devices: Sequence[jax.Device] | None = None) -> _ShardedCall:
+    """``fn`` run on every device at once, as one compiled program (``jax.shard_map``).
+
+    ``call(stacked, context)``: ``stacked`` is a pytree of arrays whose leading axis has
+    one entry per device (``D``); device ``d`` computes ``fn(stacked[d], *context)``
+    (the entry without its leading axis), and the outputs come back as NumPy arrays
+    with the leading axis ``D``. ``context`` is shared: its arrays are replicated, its
+    other leaves static. ``devices`` default to :func:`default_devices`; the call is
+    cached per pair. No entry depends on another (no collectives), so every entry is
+    what ``fn`` computes alone, bit for bit.
+    """
+    devs = default_devices() if devices is None else tuple(devices)
+    if not devs:
+        raise ValueError("`devices` must name at least one JAX device.")
+    return _cached_sharded(fn, devs)

@@ -1,22 +1,20 @@
-"""The batch functions of ``classify_grid``'s two passes: chunks, or a queue of solves.
+"""The batch functions of ``classify_grid``'s two passes: a queue of solves, or chunks.
 
 Two forms of the same computation (results identical, bit for bit):
 
-- **chunks** (:data:`CLASSIFY`, the default): :func:`nominal_batch` and
-  :func:`twin_batch`
-  vmap :func:`~stickslip_jax.indicators.nominal_pass` /
-  :func:`~stickslip_jax.indicators.twin_pass` over a chunk of points; a chunk's lanes
-  all wait for its slowest point (lane utilisation 0.75 in the nominal pass of the
-  paper's section, 0.83 in the sorted twin pass);
-- **a queue** (:data:`CLASSIFY_QUEUED`, ``Execution(queue=True)``, experimental: test runs
-  that compiled it crashed inside XLA, benchmarks/RESULTS.md section R):
+- **a queue** (:data:`CLASSIFY_QUEUED`, the default, ``Execution(queue=True)``):
   :func:`nominal_queue` and
   :func:`twin_queue` take a :class:`QueueBatch` of up to ``P`` points and solve them on
   ``lanes`` lanes, each lane taking the next point of the queue as soon as its solve is
   done (:func:`~stickslip_jax.numerics.queued_solves`: the solves run in segments of
   :data:`SEGMENT_STEPS` steps and resume exactly). The cheap parts before and after the
   solve (initial states, reductions, the other indicators' own computations) are
-  vmapped over consecutive chunks of ``lanes`` points, as in the chunked form.
+  vmapped over consecutive chunks of ``lanes`` points, as in the chunked form;
+- **chunks** (:data:`CLASSIFY`, ``queue=False``): :func:`nominal_batch` and
+  :func:`twin_batch` vmap :func:`~stickslip_jax.indicators.nominal_pass` /
+  :func:`~stickslip_jax.indicators.twin_pass` over a chunk of points; a chunk's lanes
+  all wait for its slowest point (lane utilisation 0.75 in the nominal pass of the
+  paper's section, 0.83 in the sorted twin pass; the queue's 0.97).
 
 A twin solve sampled at given times (an indicator's ``twin_times``, e.g. the orbit test)
 cannot be cut into segments; such a sweep uses the chunks (:func:`classify_batch`).
@@ -217,15 +215,15 @@ def twin_batch(inputs: tuple[dict, dict], template, protocol, numerics) -> dict:
 #: the nominal solve's accepted steps. Same results as ``classify_point`` vmapped.
 CLASSIFY_QUEUED = TwoPassBatch(nominal_queue, twin_queue, "n_steps", queued=True)
 
-#: The same sweep in chunks (:func:`nominal_batch`, :func:`twin_batch`), for a twin
-#: solve sampled at given times.
+#: The same sweep in chunks (:func:`nominal_batch`, :func:`twin_batch`): with
+#: ``queue=False``, and for a twin solve sampled at given times.
 CLASSIFY = TwoPassBatch(nominal_batch, twin_batch, "n_steps")
 
 
-def classify_batch(protocol, numerics, *, queue: bool = False) -> TwoPassBatch:
-    """``classify_grid``'s sweep: :data:`CLASSIFY` (the default), or with
-    ``queue`` :data:`CLASSIFY_QUEUED`, unless an indicator samples the twin solve at given
-    times (such a solve cannot be cut into segments)."""
+def classify_batch(protocol, numerics, *, queue: bool = True) -> TwoPassBatch:
+    """``classify_grid``'s sweep: :data:`CLASSIFY_QUEUED` (the default), unless an
+    indicator samples the twin solve at given times (such a solve cannot be cut into
+    segments), or with ``queue=False``: :data:`CLASSIFY`."""
     if not queue or (uses_twin(numerics) and twin_times(protocol, numerics) is not None):
         return CLASSIFY
     return CLASSIFY_QUEUED
