@@ -45,7 +45,7 @@ class Execution(eqx.Module):
       device: a lane takes the next point as soon as its solve is done instead of
       waiting for the slowest point of its chunk (``sweep.CLASSIFY_QUEUED``, one
       program over all devices). ``False``: chunks (``sweep.CLASSIFY``). The results
-      are the same bit for bit; the queue took 0.71-0.84x the time of the chunks on the
+      are the same bit for bit; the queue took 0.71-0.89x the time of the chunks on the
       paper's section (benchmarks/RESULTS.md, sections R and S). A sweep whose
       indicators sample the twin solve at given times (the orbit test) uses chunks.
     """
