@@ -91,10 +91,9 @@ def test_memory_maps_counts_the_process_maps():
     # A new mapping with its own protection is one more map of the process.
     used, limit = _setup.memory_maps()
     assert 0 < used < limit
-    with mmap.mmap(-1, 3 * mmap.PAGESIZE, prot=mmap.PROT_READ) as m:
+    with mmap.mmap(-1, 3 * mmap.PAGESIZE, prot=mmap.PROT_READ):
         more, _ = _setup.memory_maps()
         assert more >= used + 1
-        del m
 
 
 @pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="Linux only")
