@@ -117,40 +117,25 @@ def queued_solves(
       :func:`~stickslip_jax.numerics.solve_copies`.
     """
     size = jtu.tree_leaves(starts)[0].shape[0]
+    n_valid = jnp.minimum(jnp.asarray(n_valid, jnp.int32), size)
+    solve = {
+        "steps": steps,
+        "max_steps": max_steps,
+        "solver": solver,
+        "monitor": monitor,
+        "rtol": rtol,
+        "atol": atol,
+    }
     if size < MIN_LANES:
         # One lane compiles to other arithmetic (fig. 11a's nominal solve: 6293 steps
         # against 6304 on 2 or more lanes and in chunks of any size): a padded second.
         grow = functools.partial(_repeat_last, rows=MIN_LANES - size)
-        out, stats = queued_solves(
-            jtu.tree_map(grow, starts),
-            jtu.tree_map(grow, args),
-            jnp.minimum(jnp.asarray(n_valid, jnp.int32), size),
-            lanes=MIN_LANES,
-            steps=steps,
-            max_steps=max_steps,
-            solver=solver,
-            monitor=monitor,
-            rtol=rtol,
-            atol=atol,
-        )
+        padded = (jtu.tree_map(grow, starts), jtu.tree_map(grow, args))
+        out, stats = queued_solves(*padded, n_valid, lanes=MIN_LANES, **solve)
         return jtu.tree_map(lambda a: a[:size], out), stats
     lanes = max(min(lanes, size), MIN_LANES)
-    n_valid = jnp.minimum(jnp.asarray(n_valid, jnp.int32), size)
     counter = jnp.int64 if jax.config.jax_enable_x64 else jnp.int32
-
-    def one(state, a):
-        return continue_segments(
-            state,
-            a,
-            steps=steps,
-            max_steps=max_steps,
-            solver=solver,
-            monitor=monitor,
-            rtol=rtol,
-            atol=atol,
-        )
-
-    segment = jax.vmap(one)
+    segment = jax.vmap(lambda state, a: continue_segments(state, a, **solve))
     states = _Packing(starts)
     arguments = _Packing(args)
     start_f, start_i = states.pack(starts)
