@@ -16,9 +16,9 @@ Parts (``--part``, default all but ``cube``):
   lane); the chunks' from the accepted step counts (``sum(n) / sum(chunk x max n)`` per
   chunk, the twin pass sorted by the nominal counts as the chunked sweep does); and the
   cost per lane-step against C's per step tried.
-- ``segments``: the section with segments of 32, 64 and 128 steps, and with 64 and
-  256 lanes (``chunk_size``) instead of 128 (median of ``--reps`` steady calls each,
-  alternated).
+- ``segments``: the section with segments of 32, 64, 128 and 256 steps, and with 256
+  lanes (``chunk_size``) instead of 128 (median of ``--reps`` steady calls each, in a
+  new random order each round).
 - ``cube``: the cube v0 x T01 x T02 = 40 x 51 x 51 (104,040 points) called plainly
   (``classify_grid(v0=..., T01=..., T02=...)``, no store: the queue), wall time, CPU
   time and peak RSS, against the one-core C reference's cost per point on a spread
@@ -208,7 +208,7 @@ def part_segments(reps: int, out: dict) -> None:
 
     original = _passes.SEGMENT_STEPS
     # (steps per segment, lanes = chunk_size); (64, None) is the default.
-    variants = [(32, None), (64, None), (128, None), (64, 64), (64, 256)]
+    variants = [(32, None), (64, None), (128, None), (256, None), (64, 256), (128, 256), (256, 256)]
 
     def run(steps, lanes):
         _passes.SEGMENT_STEPS = steps
@@ -218,9 +218,10 @@ def part_segments(reps: int, out: dict) -> None:
     try:
         for v in variants:
             run(*v)  # compile
-        for _ in range(reps):
-            for v in variants:
-                times[v].append(run(*v))
+        rng = np.random.default_rng(0)
+        for _ in range(reps):  # a new order each round: no variant always runs first
+            for i in rng.permutation(len(variants)):
+                times[variants[i]].append(run(*variants[i]))
     finally:
         _passes.SEGMENT_STEPS = original
     med = {v: float(np.median(t)) for v, t in times.items()}

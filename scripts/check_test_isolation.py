@@ -27,7 +27,8 @@ def main(argv: list[str]) -> int:
     for path in files:
         start = time.perf_counter()
         run = subprocess.run(
-            [sys.executable, "-m", "pytest", "-q", "-x", str(path)],
+            # ``-n 0``: in this process, not on the suite's pytest-xdist workers.
+            [sys.executable, "-m", "pytest", "-q", "-x", "-n", "0", str(path)],
             cwd=ROOT,
             capture_output=True,
             text=True,

@@ -1,5 +1,5 @@
-"""All local devices: chunks shared between two (forced) CPU devices, and the queue of
-solves as one program over both, give the results of one device. Multi-device runs
+"""All local devices: the queue of solves as one program over two (forced) CPU devices,
+and (slow) chunks shared between them, give the results of one device. Multi-device runs
 happen in a subprocess with ``XLA_FLAGS=--xla_force_host_platform_device_count=2``."""
 
 import json
@@ -49,6 +49,7 @@ SCRIPT = textwrap.dedent(
         nominal_batch, run_chunks, sharded_call, template_of)
 
     kw, sim, store = json.loads(sys.argv[1]), json.loads(sys.argv[2]), sys.argv[3]
+    full = sys.argv[4] == "full"  # also the chunk loop (queue=False) and a store
     kw["indicators"] = ("twin", ss.EnsembleTest(n_twins=kw.pop("n_twins")))
     devices = jax.local_devices()
     assert len(devices) == 2, devices
@@ -90,7 +91,8 @@ SCRIPT = textwrap.dedent(
     assert out["y"].tolist() == [[1.0, 3.0], [5.0, 7.0]], out
     assert out["y"].dtype == np.float64 and out["n"].tolist() == [4, 6]
 
-    # The chunk loop and the queue of solves on one device and on both: bitwise the same.
+    # The queue of solves (and with ``full`` the chunk loop) on one device and on both:
+    # bitwise the same.
     dt = np.dtype("float64")
     system = models.TwoMassBelt()
     grid = make_grid(system, {k: kw[k] for k in ("v0", "T01", "T02")})
@@ -102,23 +104,26 @@ SCRIPT = textwrap.dedent(
             ("twin", "maxima"), t_transient=kw["t_transient"], t_end=kw["t_end"], dtype=dt))
         size = chunk_size_for(grid.size, kw["chunk_size"], 2**30)
         context = (template_of(system), protocol, numerics)
-        one = run_chunks(Sweep(CLASSIFY, context, size, dt, devices[:1]), grid.points)
-        two = run_chunks(Sweep(CLASSIFY, context, size, dt), grid.points)
-        queued = [
+        one, *others = [
             run_chunks(Sweep(CLASSIFY_QUEUED, context, size, dt, d, grid.size), grid.points)
             for d in (devices[:1], None)
         ]
+        if full:
+            others += [
+                run_chunks(Sweep(CLASSIFY, context, size, dt, d), grid.points)
+                for d in (devices[:1], None)
+            ]
     assert one["maxima"].shape[1:] == (2, 32) and (one["n_maxima"] > 0).all()
     for name in one:
-        assert one[name].dtype == two[name].dtype, name
-        assert np.array_equal(one[name], two[name], equal_nan=True), name
-        for q in queued:
-            assert np.array_equal(one[name], q[name], equal_nan=True), name
+        for other in others:
+            assert one[name].dtype == other[name].dtype, name
+            assert np.array_equal(one[name], other[name], equal_nan=True), name
 
     ds = ss.classify_grid(**kw)
-    stored = ss.classify_grid(**kw, store=store)
-    for name in ("amplitude", "chaos_probability", "divergence_median"):
-        assert np.array_equal(ds[name].values, stored[name].values), name
+    if full:
+        stored = ss.classify_grid(**kw, store=store)
+        for name in ("amplitude", "chaos_probability", "divergence_median"):
+            assert np.array_equal(ds[name].values, stored[name].values), name
     tr = ss.simulate(**sim)
     print(json.dumps({
         **{k: np.asarray(ds[k].values).ravel().tolist() for k in ds.data_vars},
@@ -129,14 +134,20 @@ SCRIPT = textwrap.dedent(
 )
 
 
-def test_two_devices_give_the_results_of_one(tmp_path):
+@pytest.mark.parametrize(
+    "part", ["queue", pytest.param("full", marks=pytest.mark.slow)], ids=["queue", "full"]
+)
+def test_two_devices_give_the_results_of_one(tmp_path, part):
+    """The default form (the queue of solves); ``full``: also the chunk loop and a
+    store (slow: twice the programs to compile)."""
     env = {
         **os.environ,
         "JAX_PLATFORMS": "cpu",
         "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
     }
+    args = [json.dumps(KW), json.dumps(SIM), str(tmp_path / "s"), part]
     proc = subprocess.run(
-        [sys.executable, "-c", SCRIPT, json.dumps(KW), json.dumps(SIM), str(tmp_path / "s")],
+        [sys.executable, "-c", SCRIPT, *args],
         env=env,
         capture_output=True,
         text=True,

@@ -67,8 +67,9 @@ __all__ = [
 #: Steps per segment of a queued solve (at most; the largest divisor of ``max_steps``
 #: not above it). A lane whose solve ends inside a segment waits for the segment's end
 #: (about half a segment per solve, 1 % of the section's 2700-step solves), and every
-#: segment re-enters diffrax's loop (its initial evaluations); other lengths were not
-#: measured (``benchmarks/queue_lanes.py --part segments`` does).
+#: segment re-enters diffrax's loop (its initial evaluations). On the paper's section
+#: segments of 32 / 64 / 128 / 256 steps took 4.73 / 4.60 / 4.70 / 5.23 s, and 256 lanes
+#: instead of 128 were slower (benchmarks/RESULTS.md, section T).
 SEGMENT_STEPS: int = 64
 
 
