@@ -138,8 +138,9 @@ SCRIPT = textwrap.dedent(
     "part", ["queue", pytest.param("full", marks=pytest.mark.slow)], ids=["queue", "full"]
 )
 def test_two_devices_give_the_results_of_one(tmp_path, part):
-    """The default form (the queue of solves); ``full``: also the chunk loop and a
-    store (slow: twice the programs to compile)."""
+    """The default form (the queue of solves); ``full``: also the chunk loop on one
+    and two devices and a store (slow: their own compilations, 45 s against 31 s alone
+    with a filled compilation cache)."""
     env = {
         **os.environ,
         "JAX_PLATFORMS": "cpu",
