@@ -161,8 +161,11 @@ def memory_maps() -> tuple[int, int] | None:
 def keep_memory_maps(share: float = MAP_SHARE) -> bool:
     """Clear JAX's caches of compiled programs (``jax.clear_caches()``) if this process
     holds more than ``share`` of its limit of memory maps (see the module docstring);
-    returns whether it did. Call it outside any JAX transformation."""
+    returns whether it did. ``share``: a number from 0 to 1. Call it outside any JAX
+    transformation."""
     global _warned_maps
+    if isinstance(share, bool) or not isinstance(share, int | float) or not 0 <= share <= 1:
+        raise ValueError(f"`share` must be a number from 0 to 1, got {share!r}.")
     maps = memory_maps()
     if maps is None or maps[0] <= share * maps[1]:
         return False

@@ -119,3 +119,9 @@ def test_keep_memory_maps_clears_jax_caches_near_the_limit(monkeypatch):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert ss.keep_memory_maps(share=0.0)  # cleared again, warned only once
+
+
+@pytest.mark.parametrize("share", [1.5, -0.1, "half", True])
+def test_keep_memory_maps_rejects_a_bad_share(share):
+    with pytest.raises(ValueError, match="`share`"):
+        ss.keep_memory_maps(share=share)
