@@ -91,9 +91,9 @@ def _combination(coeffs, ks: list, dtype) -> PyTree[Array]:
     independent of its batch, bit for bit, up to 256 points per batch on the CPU
     (``tests/test_batch.py``; see :func:`_q_norm` for larger batches). Rechecked with
     the present step (benchmarks/RESULTS.md, section U): chains now agree across 1 to
-    256 lanes too and are 4-6 % faster on the paper's section, but they round
-    differently from the dot, so the dot stays (the results of the published runs, bit
-    for bit: ``tests/test_baseline.py``).
+    256 lanes too and took 0.94x the paper's section's time in one alternated run, but
+    they round differently from the dot, so the dot stays (the results of the published
+    runs, bit for bit: ``tests/test_baseline.py``).
     """
     return _stage_dot(coeffs, jtu.tree_map(lambda *leaves: jnp.stack(leaves), *ks), dtype)
 
