@@ -18,8 +18,8 @@ Parts (``--part``, default all):
 - ``scaling``: the section (``classify_grid()``, 2040 points) one core against one
   core and both against both, alternated in ``--scaling-rounds`` rounds: the library on
   one XLA device pinned to one core (``taskset -c 0``, a fresh process, 3 steady calls)
-  and on the default two devices (a fresh process), the C reference on one core and
-  with OpenMP on every core (``c_compare.py``'s builds).
+  and on the default devices, one per core (a fresh process); the C reference on one
+  core and with OpenMP on every core (``c_compare.py``'s builds).
 - ``ops``: one elementwise operation in a ``fori_loop`` on ``--lanes`` values (multiply,
   divide, square root, ``x ** -0.2`` as diffrax's step-size controller computes it,
   and ``exp(-0.2 log x)``), per element and iteration (loop overhead included).
@@ -293,10 +293,12 @@ def part_scaling(rounds: int) -> dict:
     import c_compare
 
     exe, exe_omp = c_compare.build(), c_compare.build(openmp=True)
-    runs: dict[str, list[float]] = {k: [] for k in ("lib 1 core", "lib 2 devices", "C 1", "C omp")}
+    runs: dict[str, list[float]] = {
+        k: [] for k in ("lib 1 core", "lib all devices", "C 1", "C omp")
+    }
     cpus: dict[str, list[float]] = {k: [] for k in runs}
     for r in range(rounds):
-        for key, pinned in (("lib 1 core", True), ("lib 2 devices", False)):
+        for key, pinned in (("lib 1 core", True), ("lib all devices", False)):
             res = _library_run(pinned)
             runs[key] += res["wall_s"]
             cpus[key] += res["cpu_s"]
@@ -312,10 +314,10 @@ def part_scaling(rounds: int) -> dict:
         "wall_s": runs,
         "cpu_s": cpus,
         "median_wall_s": med,
-        "library_speedup_2_devices": med["lib 1 core"] / med["lib 2 devices"],
+        "library_speedup_all_devices": med["lib 1 core"] / med["lib all devices"],
         "c_speedup_openmp": med["C 1"] / med["C omp"],
         "library_1_core_over_c_1_core": med["lib 1 core"] / med["C 1"],
-        "library_2_devices_over_c_openmp": med["lib 2 devices"] / med["C omp"],
+        "library_all_devices_over_c_openmp": med["lib all devices"] / med["C omp"],
     }
 
 
@@ -410,10 +412,10 @@ def main() -> None:
         print("\n## the section, one core against one core, both against both (medians)")
         print(C.table(["run", "median wall [s]"], [[k, v] for k, v in med.items()]))
         print(
-            f"library 2 devices / 1 core speed-up {res['library_speedup_2_devices']:.2f}, "
+            f"library all devices / 1 core speed-up {res['library_speedup_all_devices']:.2f}, "
             f"C OpenMP speed-up {res['c_speedup_openmp']:.2f}; library / C on one core "
             f"{res['library_1_core_over_c_1_core']:.2f}, on both "
-            f"{res['library_2_devices_over_c_openmp']:.2f}"
+            f"{res['library_all_devices_over_c_openmp']:.2f}"
         )
     info["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     print(f"\nload average at the end: {info['load_average_end']}")
