@@ -173,6 +173,28 @@ class Timing:
         }
 
 
+def diffrax_statistics(fn: Callable[[], object]) -> list[dict[str, int]]:
+    """diffrax's step statistics (``num_steps``, ``num_accepted_steps``, ...) of every
+    ``diffrax.diffeqsolve`` that ``fn()`` calls, in call order (run ``fn`` eagerly: the
+    statistics of a traced solve are not numbers)."""
+    import diffrax
+
+    stats: list[dict[str, int]] = []
+    original = diffrax.diffeqsolve
+
+    def recording(*args, **kwargs):
+        sol = original(*args, **kwargs)
+        stats.append({k: int(v) for k, v in sol.stats.items() if k.startswith("num_")})
+        return sol
+
+    diffrax.diffeqsolve = recording
+    try:
+        fn()
+    finally:
+        diffrax.diffeqsolve = original
+    return stats
+
+
 def timed(fn: Callable[[], object]) -> tuple[object, float, float]:
     """``(result, wall seconds, CPU seconds)`` of ``fn()``; ``fn`` must be synchronous."""
     w0, c0 = time.perf_counter(), time.process_time()

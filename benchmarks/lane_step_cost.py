@@ -57,23 +57,27 @@ BARE_STEPS = 4000
 
 
 def _values(n: int, point: dict):
-    import stickslip_jax as ss
+    """``n`` lanes of ``point`` as ``classify_grid`` passes them to a chunk."""
+    import profile_step
+
     from stickslip_jax.sweep import chunk_values
 
-    raw = {k: np.full(n, point.get(k, v)) for k, v in ss.DEFAULT_PARAMETERS.items()}
-    return chunk_values(raw, 0, n, n, np.dtype("float64"))
+    return chunk_values(profile_step.points(n, point), 0, n, n, np.dtype("float64"))
+
+
+def _time_call(fn, arg) -> float:
+    """Seconds of one call of ``fn(arg)``, to completion."""
+    import jax
+
+    t = time.perf_counter()
+    jax.block_until_ready(fn(arg))
+    return time.perf_counter() - t
 
 
 def _median_time(fn, arg, rounds: int) -> float:
-    import jax
-
-    jax.block_until_ready(fn(arg))
-    times = []
-    for _ in range(rounds):
-        t = time.perf_counter()
-        jax.block_until_ready(fn(arg))
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+    """Median of ``rounds`` calls of ``fn(arg)`` after one call that compiles it."""
+    _time_call(fn, arg)
+    return statistics.median(_time_call(fn, arg) for _ in range(rounds))
 
 
 def part_steps(context) -> list[dict]:
@@ -81,8 +85,8 @@ def part_steps(context) -> list[dict]:
 
     rows = []
     for v0, t01 in STEPS_POINTS:
-        profile_step.POINT = {"v0": v0, "T01": t01, "T02": 19.62}
-        both = profile_step.solve_statistics(*context)
+        point = {"v0": v0, "T01": t01, "T02": 19.62}
+        both = profile_step.solve_statistics(*context, point=point)
         for name, st in zip(("nominal", "twin"), both, strict=True):
             rows.append({"v0": v0, "T01": t01, "solve": name, **st})
     return rows
@@ -123,22 +127,7 @@ def _solve_fn(variant: str, template, protocol, numerics):
 
 def _statistics(one, v) -> dict[str, int]:
     """diffrax's step statistics of ``one(v)`` for one lane (eager)."""
-    import diffrax
-
-    stats = []
-    original = diffrax.diffeqsolve
-
-    def recording(*args, **kwargs):
-        sol = original(*args, **kwargs)
-        stats.append({k: int(x) for k, x in sol.stats.items() if k.startswith("num_")})
-        return sol
-
-    diffrax.diffeqsolve = recording
-    try:
-        one(v)
-    finally:
-        diffrax.diffeqsolve = original
-    (only,) = stats
+    (only,) = C.diffrax_statistics(lambda: one(v))
     return only
 
 
@@ -160,10 +149,10 @@ def part_solves(context, lanes: int, rounds: int) -> list[dict]:
     stats = {v: _statistics(one, first) for v, one in ones.items()}
     times: dict[str, list[float]] = {v: [] for v in variants}
     for v in variants:
-        jax.block_until_ready(fns[v](vals))
+        _time_call(fns[v], vals)  # compile
     for _ in range(rounds):
         for v in variants:
-            times[v].append(_median_time(fns[v], vals, 1))
+            times[v].append(_time_call(fns[v], vals))
     rows = []
     for v in variants:
         st = stats[v]

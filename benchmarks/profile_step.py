@@ -46,38 +46,29 @@ def setup(t_end: float, dtype="float64"):
     return dt, context
 
 
-def points(n: int) -> dict[str, np.ndarray]:
+def points(n: int, point: dict | None = None) -> dict[str, np.ndarray]:
     import stickslip_jax as ss
 
-    return {k: np.full(n, POINT.get(k, v)) for k, v in ss.DEFAULT_PARAMETERS.items()}
+    point = POINT if point is None else point
+    return {k: np.full(n, point.get(k, v)) for k, v in ss.DEFAULT_PARAMETERS.items()}
 
 
-def solve_statistics(dt, context) -> list[dict[str, int]]:
-    """diffrax step statistics of the two solves of POINT (unbatched, eager)."""
-    import diffrax
+def solve_statistics(dt, context, point: dict | None = None) -> list[dict[str, int]]:
+    """diffrax step statistics of the two solves of ``point`` (default POINT;
+    unbatched, eager)."""
     import jax
 
     from stickslip_jax.indicators import classify_point
     from stickslip_jax.models import with_parameters
     from stickslip_jax.sweep import chunk_values
 
-    stats = []
-    original = diffrax.diffeqsolve
-
-    def recording(*args, **kwargs):
-        sol = original(*args, **kwargs)
-        stats.append({k: int(v) for k, v in sol.stats.items() if k.startswith("num_")})
-        return sol
-
-    diffrax.diffeqsolve = recording
-    try:
+    def run():
         with jax.enable_x64(dt == np.float64):
-            values = {k: v[0] for k, v in chunk_values(points(1), 0, 1, 1, dt).items()}
+            values = {k: v[0] for k, v in chunk_values(points(1, point), 0, 1, 1, dt).items()}
             template, protocol, numerics = context
             classify_point(with_parameters(template, values), protocol, numerics)
-    finally:
-        diffrax.diffeqsolve = original
-    return stats
+
+    return C.diffrax_statistics(run)
 
 
 def time_lanes(n: int, dt, context, reps: int):
