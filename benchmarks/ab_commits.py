@@ -11,14 +11,18 @@ run, so that both see the same machine and the same drift of its load:
   subprocess prints ``stickslip_jax.__file__``, and a wrong import is an error) with
   ``XLA_FLAGS=--xla_force_host_platform_device_count=<cores>`` as the main job runs;
 - in each subprocess one warm-up call (compile + run), then ``--steady`` steady calls
-  (default 3). Compile time = warm-up - median steady call.
+  (default 3). Compile time = warm-up - median steady call. JAX's persistent
+  compilation cache is the library's default unless ``--cache off``
+  (``STICKSLIP_JAX_COMPILATION_CACHE=off`` in the subprocesses): then every warm-up
+  compiles from scratch, as the first call ever on a machine does.
 
-Reported per commit: compile time (median over rounds), the median steady call (over
-all steady calls of all rounds) and its CPU time; the ratio B/A of the median steady
-calls with its min / max over the rounds (the ratio of each round's medians); the
-machine (CPU model, cores, load average before and after), the commits; and whether the
-two commits' Datasets have identical ``amplitude`` and ``chaotic`` arrays (bit for bit,
-NaN equal to NaN; also same coordinates, i.e. the same section). ``--json`` writes all.
+Reported per commit: first call and compile time (medians over rounds), the median
+steady call (over all steady calls of all rounds) and its CPU time; the ratio B/A of
+the median steady calls with its min / max over the rounds (the ratio of each round's
+medians); the machine (CPU model, cores, load average before and after), the commits;
+and whether the two commits' Datasets have identical ``amplitude`` and ``chaotic``
+arrays (bit for bit, NaN equal to NaN; also same coordinates, i.e. the same section).
+``--json`` writes all.
 
 ``--a`` / ``--b`` take any git revision, or ``WORKTREE``: the repository as it is now,
 uncommitted changes included (no worktree: ``PYTHONPATH`` is the repository itself).
@@ -183,7 +187,7 @@ def quick_grid() -> dict:
     return {"v0": v0.tolist(), "T01": t01.tolist(), "T02": 19.62}
 
 
-def measure(checkout: dict, grid: dict, steady: int, save: Path, devices: int) -> dict:
+def measure(checkout: dict, grid: dict, steady: int, save: Path, devices: int, cache: str) -> dict:
     flags = os.environ.get("XLA_FLAGS", "")
     flags = " ".join(f for f in flags.split() if "xla_force_host_platform_device_count" not in f)
     env = {
@@ -191,6 +195,8 @@ def measure(checkout: dict, grid: dict, steady: int, save: Path, devices: int) -
         "PYTHONPATH": checkout["path"],
         "XLA_FLAGS": f"{flags} --xla_force_host_platform_device_count={devices}".strip(),
     }
+    if cache == "off":
+        env["STICKSLIP_JAX_COMPILATION_CACHE"] = "off"
     cmd = [
         sys.executable,
         str(Path(__file__).resolve()),
@@ -258,6 +264,13 @@ def main(argv=None) -> int:
     )
     p.add_argument("--steady", type=int, default=3, help="steady calls per measurement")
     p.add_argument("--devices", type=int, default=None, help="XLA host devices (default: cores)")
+    p.add_argument(
+        "--cache",
+        choices=["default", "off"],
+        default="default",
+        help="JAX's persistent compilation cache in the measured processes: the library's "
+        "default, or off (STICKSLIP_JAX_COMPILATION_CACHE=off: every first call compiles)",
+    )
     p.add_argument("--quick", action="store_true", help="110-point sample, 1 round (smoke)")
     p.add_argument("--cleanup", action="store_true", help="remove the worktrees at the end")
     p.add_argument("--json", default=None, help="write all results to this JSON file")
@@ -291,6 +304,7 @@ def main(argv=None) -> int:
         else "classify_grid(): the section T02=19.62, v0=0.1..4.0 x T01=0..50 (2040 points)",
         "rounds": args.repeats,
         "steady_calls_per_measurement": args.steady,
+        "compilation_cache": args.cache,
         **{f"{k}_{f}": v[f] for k, v in checkouts.items() for f in ("rev", "commit", "subject")},
     }
     if "uncommitted_library_changes" in checkouts["B"]:
@@ -303,7 +317,7 @@ def main(argv=None) -> int:
     for r in range(args.repeats):
         for label in ("A", "B"):
             save = out_dir / f"{label}_round{r}.npz"
-            rec = measure(checkouts[label], grid, args.steady, save, devices)
+            rec = measure(checkouts[label], grid, args.steady, save, devices, args.cache)
             rec["round"] = r
             runs[label].append(rec)
             print(
@@ -359,6 +373,7 @@ def main(argv=None) -> int:
                 c["commit"][:12] + ("+" if c["commit"].endswith("uncommitted") else ""),
                 s["points"],
                 s["devices"],
+                s["first_call_s_median"],
                 s["compile_s_median"],
                 s["steady_median_s"],
                 s["steady_cpu_median_s"],
@@ -376,6 +391,7 @@ def main(argv=None) -> int:
                 "commit",
                 "points",
                 "devices",
+                f"first call [s] (cache {args.cache})",
                 "compile [s]",
                 f"steady median [s] ({args.steady} x {args.repeats})",
                 "steady CPU [s]",

@@ -25,8 +25,9 @@ import jax.numpy as jnp
 import jax.tree_util as jtu
 from jaxtyping import Array, ArrayLike, Float, PyTree
 
+from ._controller import window_controller
 from ._field import Args, project_initial, vector_field
-from ._solver import AbstractMonitor, ProjectedSolver, SolveOutput, _escaped, _q_norm, status_of
+from ._solver import AbstractMonitor, ProjectedSolver, SolveOutput, _q_norm, status_of
 
 __all__ = [
     "SegmentState",
@@ -173,10 +174,7 @@ def segment_steps_for(max_steps: int, steps: int) -> int:
 
 def _inner_controller(args: Args, rtol, atol, dtype):
     """``solve_copies``'s step-size controller."""
-    return diffrax.ClipStepSizeController(
-        diffrax.PIDController(rtol=rtol, atol=atol, norm=_q_norm),
-        step_ts=jnp.reshape(jnp.asarray(args.t_window, dtype), (1,)),
-    )
+    return window_controller(args, rtol, atol, _q_norm, dtype)
 
 
 def fresh_segments(
@@ -262,7 +260,6 @@ def continue_segments(
         ),
         max_steps=steps,
         throw=False,
-        event=diffrax.Event(_escaped),
     )
     ok = sol.result == diffrax.RESULTS.successful
     paused = sol.result == diffrax.RESULTS.max_steps_reached

@@ -21,8 +21,10 @@ import jax.tree_util as jtu
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float, PyTree
 
+from ._controller import window_controller
 from ._field import Args, project, project_initial, vector_field
 from ._rk import invalidate_fsal, positions_velocities_step, reset_fsal, straight_line_capable
+from ._tracing import traced_once
 
 __all__ = [
     "STATUS_MEANINGS",
@@ -121,32 +123,38 @@ class ProjectedSolver(diffrax.AbstractAdaptiveSolver):
         return self.solver.init(terms, t0, t1, y0, args), self.monitor.init(t0, y0, args)
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-        inner_state, acc = solver_state
-        if straight_line_capable(self.solver, terms, t0, t1, y0, args):
-            step = positions_velocities_step(
-                self.solver, terms, t0, t1, y0, args, inner_state, made_jump
-            )
-        else:
-            step = self.solver.step(terms, t0, t1, y0, args, inner_state, made_jump)
-        y1_raw, y_error, dense_info, inner_state, result = step
-        # A step to a NaN or infinite state (the model's forces are not finite there) is
-        # accepted, so that the escape event stops the solve as "nonfinite", instead of
-        # being retried smaller and smaller until the step budget is spent.
-        finite = jnp.all(jnp.isfinite(y1_raw["q"]))
-        y_error = jtu.tree_map(lambda e: jnp.where(finite, e, 0), y_error)
-        y1 = project(args, t1, y0, y1_raw)
-        changed = jnp.any(y1["q"] != y1_raw["q"]) | jnp.any(y1["stuck"] != y1_raw["stuck"])
-        inner_state = reset_fsal(inner_state, changed)
-        acc = self.monitor.update(acc, t0, t1, y0, y1_raw, y1, args)
-        acc, y1_adjusted = self.monitor.adjust_state(acc, t0, t1, y1, args)
-        adjusted = jnp.any(y1_adjusted["q"] != y1["q"]) | jnp.any(
-            y1_adjusted["stuck"] != y1["stuck"]
-        )
-        inner_state = invalidate_fsal(inner_state, adjusted)
-        return y1_adjusted, y_error, dense_info, (inner_state, acc), result
+        return _projected_step(self, terms, t0, t1, y0, args, solver_state, made_jump)
 
     def func(self, terms, t0, y0, args):
         return self.solver.func(terms, t0, y0, args)
+
+
+@traced_once
+def _projected_step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+    """``ProjectedSolver.step`` (traced once per signature: diffrax traces its loop body
+    three times)."""
+    inner_state, acc = solver_state
+    if straight_line_capable(self.solver, terms, t0, t1, y0, args):
+        step = positions_velocities_step(
+            self.solver, terms, t0, t1, y0, args, inner_state, made_jump
+        )
+    else:
+        step = self.solver.step(terms, t0, t1, y0, args, inner_state, made_jump)
+    y1_raw, y_error, dense_info, inner_state, result = step
+    # A step to a NaN or infinite state (the model's forces are not finite there) is
+    # accepted, so that the escape stop (``_controller.EscapeStop``) ends the solve as
+    # "nonfinite", instead of being retried smaller and smaller until the step budget
+    # is spent.
+    finite = jnp.all(jnp.isfinite(y1_raw["q"]))
+    y_error = jtu.tree_map(lambda e: jnp.where(finite, e, 0), y_error)
+    y1 = project(args, t1, y0, y1_raw)
+    changed = jnp.any(y1["q"] != y1_raw["q"]) | jnp.any(y1["stuck"] != y1_raw["stuck"])
+    inner_state = reset_fsal(inner_state, changed)
+    acc = self.monitor.update(acc, t0, t1, y0, y1_raw, y1, args)
+    acc, y1_adjusted = self.monitor.adjust_state(acc, t0, t1, y1, args)
+    adjusted = jnp.any(y1_adjusted["q"] != y1["q"]) | jnp.any(y1_adjusted["stuck"] != y1["stuck"])
+    inner_state = invalidate_fsal(inner_state, adjusted)
+    return y1_adjusted, y_error, dense_info, (inner_state, acc), result
 
 
 def _q_norm(tree: dict) -> Array:
@@ -164,19 +172,14 @@ def _q_norm(tree: dict) -> Array:
     return optx.rms_norm(tree["q"])
 
 
-def _escaped(t, y, args: Args, **kwargs):
-    q = y["q"]
-    return jnp.any(~jnp.isfinite(q)) | jnp.any(jnp.abs(q) > args.escape_radius)
-
-
 def status_of(result: diffrax.RESULTS, state: Array) -> Array:
     """The status flag (``STATUS_MEANINGS``) of a solve from its diffrax result and its
     final (or saved) state.
 
     ``ok``; ``max_steps_reached`` (the step budget ran out); ``nonfinite`` (the state
-    became NaN or infinite: :class:`ProjectedSolver` accepts such a step, and the escape
-    event stops the solve); ``escaped`` (``|q| > escape_radius``); ``solver_error``
-    (any other diffrax failure).
+    became NaN or infinite: :class:`ProjectedSolver` accepts such a step, and
+    ``_controller.EscapeStop`` stops the solve); ``escaped`` (``|q| > escape_radius``);
+    ``solver_error`` (any other diffrax failure).
     """
     ok = result == diffrax.RESULTS.successful
     max_steps = result == diffrax.RESULTS.max_steps_reached
@@ -221,17 +224,16 @@ def solve_copies(
     """Integrate ``C`` copies of the regularised system from ``q0`` over ``[0, t_end]``.
 
     The step-size controller is diffrax's PID controller (integral gains by default) on
-    the RMS norm of ``q``, clipped so that a step ends exactly at ``t_window``. Solver
-    failures never raise: ``status`` holds the flag of ``STATUS_MEANINGS``.
+    the RMS norm of ``q``, clipped so that a step ends exactly at ``t_window``, and the
+    solve stops at the first accepted step to a state not finite or with ``|q| >
+    args.escape_radius`` (``_controller.EscapeStop``). Solver failures never raise:
+    ``status`` holds the flag of ``STATUS_MEANINGS``.
     """
     dtype = q0.dtype
     n = q0.shape[1] // 2
     t0 = jnp.zeros((), dtype)
     y0 = project_initial(args, t0, {"q": q0, "stuck": jnp.zeros((q0.shape[0], n), dtype)})
-    controller = diffrax.ClipStepSizeController(
-        diffrax.PIDController(rtol=rtol, atol=atol, norm=_q_norm),
-        step_ts=jnp.reshape(jnp.asarray(args.t_window, dtype), (1,)),
-    )
+    controller = window_controller(args, rtol, atol, _q_norm, dtype)
     saveat = (
         diffrax.SaveAt(t1=True, solver_state=True)
         if ts is None
@@ -249,7 +251,6 @@ def solve_copies(
         stepsize_controller=controller,
         max_steps=max_steps,
         throw=False,
-        event=diffrax.Event(_escaped),
     )
     _, acc = sol.solver_state
     y_last = jtu.tree_map(lambda a: a[-1], sol.ys)

@@ -1,0 +1,88 @@
+"""The step-size controller of every solve: diffrax's PID controller, one step end held
+at the start of the analysis window, and the stop of an escaped solve.
+
+The stop was a diffrax ``Event`` on :func:`escaped`; :class:`EscapeStop` reports it as
+the controller's result of the accepted step instead, which stops diffrax's loop the
+same way (``RESULTS.event_occurred``) without the event's state in the loop
+(benchmarks/RESULTS.md, section V).
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Bool, PyTree
+
+from ._field import Args
+
+__all__ = ["EscapeStop", "escaped", "window_controller"]
+
+
+def escaped(y: dict, args: Args) -> Bool[Array, ""]:
+    """Whether a state has left the region of interest: any ``q`` not finite or with
+    ``|q| > args.escape_radius``."""
+    q = y["q"]
+    return jnp.any(~jnp.isfinite(q)) | jnp.any(jnp.abs(q) > args.escape_radius)
+
+
+class EscapeStop(diffrax.AbstractAdaptiveStepSizeController):
+    """``controller``'s steps, and the solve stopped at the first accepted step whose
+    end is :func:`escaped` (not finite, or ``|q| > args.escape_radius``; the library's
+    state ``{"q", "stuck"}``), with ``diffrax.RESULTS.event_occurred``.
+
+    The same steps and the same final state as ``controller`` with
+    ``diffrax.Event(escaped)``, except for a start that has already escaped: the event
+    stopped it before its first step, this stops it at the end of its first step (the
+    status is ``escaped`` or ``nonfinite`` either way).
+    """
+
+    controller: diffrax.AbstractAdaptiveStepSizeController
+
+    @property
+    def rtol(self):
+        return self.controller.rtol
+
+    @property
+    def atol(self):
+        return self.controller.atol
+
+    @property
+    def norm(self):  # pyright: ignore[reportIncompatibleMethodOverride]
+        return self.controller.norm
+
+    def wrap(self, direction):
+        return eqx.tree_at(lambda c: c.controller, self, self.controller.wrap(direction))
+
+    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
+        return self.controller.init(terms, t0, t1, y0, dt0, args, func, error_order)
+
+    def adapt_step_size(
+        self,
+        t0,
+        t1,
+        y0,
+        y1_candidate,
+        args: Args,
+        y_error,
+        error_order,
+        controller_state: PyTree[Array],
+    ):
+        keep, next_t0, next_t1, made_jump, state, result = self.controller.adapt_step_size(
+            t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state
+        )
+        stop = keep & escaped(y1_candidate, args)
+        result = diffrax.RESULTS.where(stop, diffrax.RESULTS.event_occurred, result)
+        return keep, next_t0, next_t1, made_jump, state, result
+
+
+def window_controller(args: Args, rtol: ArrayLike, atol: ArrayLike, norm, dtype) -> EscapeStop:
+    """The controller of a solve of the library's state: diffrax's PID controller on
+    ``norm``, a step end held at ``args.t_window`` (``ClipStepSizeController``), and
+    :class:`EscapeStop`."""
+    return EscapeStop(
+        diffrax.ClipStepSizeController(
+            diffrax.PIDController(rtol=rtol, atol=atol, norm=norm),
+            step_ts=jnp.reshape(jnp.asarray(args.t_window, dtype), (1,)),
+        )
+    )
