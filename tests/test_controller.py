@@ -15,7 +15,7 @@ import pytest
 
 from stickslip_jax import models
 from stickslip_jax.numerics import Args, NullMonitor, ProjectedSolver, status_of, vector_field
-from stickslip_jax.numerics._controller import EscapeStop, escaped, window_controller
+from stickslip_jax.numerics._controller import EscapeStop, window_controller
 from stickslip_jax.numerics._solver import _q_norm
 from stickslip_jax.numerics._tracing import traced_once
 
@@ -36,7 +36,12 @@ def _solve(q0, args: Args, *, with_event: bool):
             diffrax.PIDController(rtol=RTOL, atol=ATOL, norm=_q_norm),
             step_ts=jnp.reshape(args.t_window, (1,)),
         )
-        event = diffrax.Event(lambda t, y, a, **kw: escaped(y, a))
+        # The library's condition before the change, written out here.
+        event = diffrax.Event(
+            lambda t, y, a, **kw: (
+                jnp.any(~jnp.isfinite(y["q"])) | jnp.any(jnp.abs(y["q"]) > a.escape_radius)
+            )
+        )
     else:
         controller, event = window_controller(args, RTOL, ATOL, _q_norm, q0.dtype), None
     return diffrax.diffeqsolve(
@@ -83,7 +88,7 @@ def test_escape_stop_stops_an_escaped_start_after_one_step():
     assert int(status_of(sol.result, sol.ys["q"][-1])) == 3
 
 
-def test_escape_stop_is_a_controller_of_its_controller():
+def test_escape_stop_has_its_controllers_tolerances_and_norm():
     pid = diffrax.PIDController(rtol=RTOL, atol=ATOL)
     stop = EscapeStop(pid)
     assert (stop.rtol, stop.atol, stop.norm) == (pid.rtol, pid.atol, pid.norm)
@@ -125,3 +130,17 @@ def test_traced_once_passes_unhashable_arguments_through():
     out = jax.jit(lambda x: cached(x, table) + cached(x, table))(jnp.asarray(1.0))
     assert float(out) == 2 * (1.0 + 6.0)
     assert len(calls) == 2
+
+
+def test_traced_once_passes_arrays_read_in_python_through():
+    """A concrete array that ``fn`` reads in Python (a user's module might hold a count
+    as an array): called as it was, not traced."""
+
+    def f(x, repeats):
+        for _ in range(int(repeats)):  # needs the value
+            x = x + 1.0
+        return x
+
+    cached = traced_once(f)
+    repeats = jnp.asarray(3)
+    assert float(jax.jit(lambda x: cached(x, repeats))(jnp.asarray(2.0))) == 5.0

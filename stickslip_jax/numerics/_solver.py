@@ -130,16 +130,16 @@ class ProjectedSolver(diffrax.AbstractAdaptiveSolver):
 
 
 @traced_once
-def _projected_step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-    """``ProjectedSolver.step`` (traced once per signature: diffrax traces its loop body
-    three times)."""
+def _projected_step(projected: ProjectedSolver, terms, t0, t1, y0, args, solver_state, made_jump):
+    """``projected.step`` (traced once per signature: diffrax traces its loop body three
+    times)."""
     inner_state, acc = solver_state
-    if straight_line_capable(self.solver, terms, t0, t1, y0, args):
+    if straight_line_capable(projected.solver, terms, t0, t1, y0, args):
         step = positions_velocities_step(
-            self.solver, terms, t0, t1, y0, args, inner_state, made_jump
+            projected.solver, terms, t0, t1, y0, args, inner_state, made_jump
         )
     else:
-        step = self.solver.step(terms, t0, t1, y0, args, inner_state, made_jump)
+        step = projected.solver.step(terms, t0, t1, y0, args, inner_state, made_jump)
     y1_raw, y_error, dense_info, inner_state, result = step
     # A step to a NaN or infinite state (the model's forces are not finite there) is
     # accepted, so that the escape stop (``_controller.EscapeStop``) ends the solve as
@@ -150,8 +150,8 @@ def _projected_step(self, terms, t0, t1, y0, args, solver_state, made_jump):
     y1 = project(args, t1, y0, y1_raw)
     changed = jnp.any(y1["q"] != y1_raw["q"]) | jnp.any(y1["stuck"] != y1_raw["stuck"])
     inner_state = reset_fsal(inner_state, changed)
-    acc = self.monitor.update(acc, t0, t1, y0, y1_raw, y1, args)
-    acc, y1_adjusted = self.monitor.adjust_state(acc, t0, t1, y1, args)
+    acc = projected.monitor.update(acc, t0, t1, y0, y1_raw, y1, args)
+    acc, y1_adjusted = projected.monitor.adjust_state(acc, t0, t1, y1, args)
     adjusted = jnp.any(y1_adjusted["q"] != y1["q"]) | jnp.any(y1_adjusted["stuck"] != y1["stuck"])
     inner_state = invalidate_fsal(inner_state, adjusted)
     return y1_adjusted, y_error, dense_info, (inner_state, acc), result

@@ -20,6 +20,13 @@ import jax.tree_util as jtu
 
 __all__ = ["traced_once"]
 
+#: What tracing a function raises where it needs the value of an array it was given.
+_NEEDS_CONCRETE = (
+    jax.errors.ConcretizationTypeError,
+    jax.errors.TracerArrayConversionError,
+    jax.errors.TracerIntegerConversionError,
+)
+
 
 def traced_once(fn: Callable) -> Callable:
     """``fn`` (positional arguments, any pytrees) with its trace cached: the JAX arrays
@@ -27,7 +34,8 @@ def traced_once(fn: Callable) -> Callable:
     static fields, functions) is a static part of the cache key. Arguments with a part
     that cannot be hashed (a NumPy array, which ``fn`` may use at trace time, or a
     user's module holding a list as a static field) are passed to ``fn`` as they are,
-    uncached.
+    uncached; so are arguments whose arrays ``fn`` reads in Python (a concrete array
+    of a user's module in an ``if``), which tracing them would refuse.
     """
 
     @functools.partial(jax.jit, static_argnums=1, inline=True)
@@ -48,6 +56,10 @@ def traced_once(fn: Callable) -> Callable:
             hash(static)
         except TypeError:
             return fn(*args)
-        return run(dynamic, static)
+        try:
+            return run(dynamic, static)
+        except _NEEDS_CONCRETE:
+            # ``fn`` reads one of its arrays in Python (``if x > 0``): as it was, uncached.
+            return fn(*args)
 
     return wrapper
