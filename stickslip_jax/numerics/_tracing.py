@@ -4,8 +4,8 @@ parts and array shapes.
 
 diffrax traces the body of its step loop three times per solve (twice in
 ``eqx.filter_eval_shape``, to learn which of its values stay static, then for the
-loop), and a Runge-Kutta step evaluates the vector field at every stage; each of these
-re-runs the model's Python code. ``jax.jit(..., inline=True)`` caches the trace and
+loop); each trace re-runs the step's Python code, the model's vector field at every
+stage included. ``jax.jit(..., inline=True)`` caches the trace and
 inlines the cached jaxpr into the caller, so the program (and its arithmetic) is the
 one written out, and only the Python work is saved (benchmarks/RESULTS.md, section V).
 """
@@ -34,8 +34,9 @@ def traced_once(fn: Callable) -> Callable:
     static fields, functions) is a static part of the cache key. Arguments with a part
     that cannot be hashed (a NumPy array, which ``fn`` may use at trace time, or a
     user's module holding a list as a static field) are passed to ``fn`` as they are,
-    uncached; so are arguments whose arrays ``fn`` reads in Python (a concrete array
-    of a user's module in an ``if``), which tracing them would refuse.
+    uncached; so are arguments whose arrays ``fn`` reads in Python (``int(n)`` or
+    ``if flag:`` on a concrete array of a user's module), which tracing them would
+    refuse.
     """
 
     @functools.partial(jax.jit, static_argnums=1, inline=True)
@@ -59,7 +60,7 @@ def traced_once(fn: Callable) -> Callable:
         try:
             return run(dynamic, static)
         except _NEEDS_CONCRETE:
-            # ``fn`` reads one of its arrays in Python (``if x > 0``): as it was, uncached.
+            # ``fn`` reads one of its arrays in Python (``int(n)``): as it was, uncached.
             return fn(*args)
 
     return wrapper
