@@ -16,7 +16,7 @@ from jaxtyping import Array, ArrayLike, Bool, PyTree
 
 from ._field import Args
 
-__all__ = ["EscapeStop", "escaped", "window_controller"]
+__all__ = ["AbstractWrappingController", "EscapeStop", "escaped", "window_controller"]
 
 
 def escaped(y: dict, args: Args) -> Bool[Array, ""]:
@@ -26,18 +26,11 @@ def escaped(y: dict, args: Args) -> Bool[Array, ""]:
     return jnp.any(~jnp.isfinite(q)) | jnp.any(jnp.abs(q) > args.escape_radius)
 
 
-class EscapeStop(diffrax.AbstractAdaptiveStepSizeController):
-    """``controller``'s steps, and the solve stopped at the first accepted step whose
-    end is :func:`escaped` (not finite, or ``|q| > args.escape_radius``; the library's
-    state ``{"q", "stuck"}``), with ``diffrax.RESULTS.event_occurred``.
+class AbstractWrappingController(diffrax.AbstractAdaptiveStepSizeController):
+    """A step-size controller around another, ``controller``: its tolerances and norm
+    are the wrapped one's, and ``wrap`` (diffrax's time direction) reaches it."""
 
-    The same steps and the same final state as ``controller`` with
-    ``diffrax.Event(escaped)``, except for a start that has already escaped: the event
-    stopped it before its first step, this stops it at the end of its first step (the
-    status is ``escaped`` or ``nonfinite`` either way).
-    """
-
-    controller: diffrax.AbstractAdaptiveStepSizeController
+    controller: eqx.AbstractVar[diffrax.AbstractAdaptiveStepSizeController]
 
     @property
     def rtol(self):
@@ -53,6 +46,20 @@ class EscapeStop(diffrax.AbstractAdaptiveStepSizeController):
 
     def wrap(self, direction):
         return eqx.tree_at(lambda c: c.controller, self, self.controller.wrap(direction))
+
+
+class EscapeStop(AbstractWrappingController):
+    """``controller``'s steps, and the solve stopped at the first accepted step whose
+    end is :func:`escaped` (not finite, or ``|q| > args.escape_radius``; the library's
+    state ``{"q", "stuck"}``), with ``diffrax.RESULTS.event_occurred``.
+
+    The same steps and the same final state as ``controller`` with
+    ``diffrax.Event(escaped)``, except for a start that has already escaped: the event
+    stopped it before its first step, this stops it at the end of its first step (the
+    status is ``escaped`` or ``nonfinite`` either way).
+    """
+
+    controller: diffrax.AbstractAdaptiveStepSizeController
 
     def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
         return self.controller.init(terms, t0, t1, y0, dt0, args, func, error_order)

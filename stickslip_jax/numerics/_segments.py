@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import jax.tree_util as jtu
 from jaxtyping import Array, ArrayLike, Float, PyTree
 
-from ._controller import window_controller
+from ._controller import AbstractWrappingController, window_controller
 from ._field import Args, project_initial, vector_field
 from ._solver import AbstractMonitor, ProjectedSolver, SolveOutput, _q_norm, status_of
 
@@ -41,7 +41,7 @@ __all__ = [
 RUNNING, DONE, FAILED = 0, 1, 2
 
 
-class _ResumingController(diffrax.AbstractAdaptiveStepSizeController):
+class _ResumingController(AbstractWrappingController):
     """A step-size controller that starts a fresh solve or resumes a paused one.
 
     diffrax does not return the end ``tnext`` of the step it would take next, and
@@ -58,21 +58,6 @@ class _ResumingController(diffrax.AbstractAdaptiveStepSizeController):
     fresh: Array
     tnext: Array
     state: PyTree[Array]
-
-    @property
-    def rtol(self):
-        return self.controller.rtol
-
-    @property
-    def atol(self):
-        return self.controller.atol
-
-    @property
-    def norm(self):
-        return self.controller.norm
-
-    def wrap(self, direction):
-        return eqx.tree_at(lambda c: c.controller, self, self.controller.wrap(direction))
 
     def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
         tnext, state = self.controller.init(terms, t0, t1, y0, dt0, args, func, error_order)
