@@ -26,6 +26,16 @@ does not compile the sweep again: ``STICKSLIP_JAX_COMPILATION_CACHE`` is a direc
 (default ``~/.cache/stickslip_jax/jax``) or ``off``; a cache the user configured
 (``jax_compilation_cache_dir`` / ``JAX_COMPILATION_CACHE_DIR``) is kept.
 
+**Vector width.** XLA's CPU backend vectorises its kernels for 256-bit registers unless
+told otherwise. The package's compiled programs (the sweep passes, ``simulate``,
+``sensitivity``) are compiled with ``xla_cpu_prefer_vector_width=512`` instead
+(:func:`compiler_options`; ``jax.jit(..., compiler_options=...)``, so nothing else of the
+process changes): on an AVX-512 CPU the paper's section took 0.88x the time, with the
+same results bit for bit (benchmarks/RESULTS.md, section W); a CPU without 512-bit
+registers uses what it has. ``STICKSLIP_JAX_VECTOR_WIDTH``: ``512`` (default), ``256``,
+``128`` or ``off`` (XLA's own choice); an ``--xla_cpu_prefer_vector_width`` in the user's
+``XLA_FLAGS`` is kept.
+
 **Memory maps.** On Linux, XLA maps the machine code of every compiled program into the
 process in small pieces (three maps per kernel: about 650 per pass of ``classify_grid``
 on the CPU, 1300 per sweep configuration), and JAX keeps every compiled program of a
@@ -50,10 +60,13 @@ import jax
 
 __all__ = [
     "CACHE_ENV",
+    "COMPILER_OPTIONS",
     "CPU_DEVICES_ENV",
     "MAP_SHARE",
+    "VECTOR_WIDTH_ENV",
     "MemoryMapWarning",
     "available_cores",
+    "compiler_options",
     "configure",
     "keep_memory_maps",
     "memory_maps",
@@ -61,7 +74,9 @@ __all__ = [
 
 CPU_DEVICES_ENV = "STICKSLIP_JAX_CPU_DEVICES"
 CACHE_ENV = "STICKSLIP_JAX_COMPILATION_CACHE"
+VECTOR_WIDTH_ENV = "STICKSLIP_JAX_VECTOR_WIDTH"
 _FLAG = "--xla_force_host_platform_device_count"
+_VECTOR_FLAG = "xla_cpu_prefer_vector_width"
 _warned = False
 _warned_maps = False
 
@@ -128,6 +143,26 @@ def configure_cpu_devices() -> None:
                 RuntimeWarning,
                 stacklevel=3,
             )
+
+
+def compiler_options() -> dict[str, str]:
+    """The XLA options the package compiles its programs with (``jax.jit``'s
+    ``compiler_options``): ``{"xla_cpu_prefer_vector_width": "512"}`` by default (see the
+    module docstring), from ``STICKSLIP_JAX_VECTOR_WIDTH`` (``512``, ``256``, ``128`` or
+    ``off``: none); none when the user's ``XLA_FLAGS`` set the vector width. Read when
+    the package is imported (the programs are compiled with it)."""
+    setting = os.environ.get(VECTOR_WIDTH_ENV, "512").strip().lower()
+    if setting in ("off", "none", "no", "false", "") or _VECTOR_FLAG in os.environ.get(
+        "XLA_FLAGS", ""
+    ):
+        return {}
+    if setting not in ("128", "256", "512"):
+        raise ValueError(f"{VECTOR_WIDTH_ENV} must be 512, 256, 128 or 'off', got {setting!r}.")
+    return {_VECTOR_FLAG: setting}
+
+
+#: :func:`compiler_options` as read when the package was imported.
+COMPILER_OPTIONS: dict[str, str] = compiler_options()
 
 
 def configure_compilation_cache() -> None:

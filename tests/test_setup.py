@@ -2,6 +2,7 @@
 when JAX started first, and the persistent compilation cache (fresh processes); the
 process's memory maps kept below their limit."""
 
+import json
 import mmap
 import os
 import subprocess
@@ -10,6 +11,7 @@ import warnings
 from pathlib import Path
 
 import jax
+import numpy as np
 import pytest
 
 import stickslip_jax as ss
@@ -84,6 +86,78 @@ def test_compilation_cache(tmp_path):
     assert _run(code, STICKSLIP_JAX_COMPILATION_CACHE="off").stdout.strip() == "None"
     mine = _run(code, JAX_COMPILATION_CACHE_DIR=str(tmp_path / "mine"))
     assert mine.stdout.strip() == str(tmp_path / "mine")
+
+
+@pytest.mark.parametrize(
+    ("env", "expected"),
+    [
+        ({}, {"xla_cpu_prefer_vector_width": "512"}),
+        ({"STICKSLIP_JAX_VECTOR_WIDTH": "256"}, {"xla_cpu_prefer_vector_width": "256"}),
+        ({"STICKSLIP_JAX_VECTOR_WIDTH": "off"}, {}),
+        # The user's own XLA flag is kept (no option overrides it).
+        ({"XLA_FLAGS": "--xla_cpu_prefer_vector_width=128"}, {}),
+    ],
+)
+def test_compiler_options_from_the_environment(monkeypatch, env, expected):
+    for name in ("STICKSLIP_JAX_VECTOR_WIDTH", "XLA_FLAGS"):
+        monkeypatch.delenv(name, raising=False)
+    for name, value in env.items():
+        monkeypatch.setenv(name, value)
+    assert _setup.compiler_options() == expected
+
+
+def test_compiler_options_reject_a_bad_width(monkeypatch):
+    monkeypatch.setenv("STICKSLIP_JAX_VECTOR_WIDTH", "wide")
+    with pytest.raises(ValueError, match="STICKSLIP_JAX_VECTOR_WIDTH"):
+        _setup.compiler_options()
+
+
+#: A fresh process that records the XLA options every program is compiled with, runs
+#: a small sweep both ways (queued and in chunks) and prints the options and results.
+_RECORD = """
+import json, jax._src.compiler as c
+seen = []
+compile_ = c.backend_compile_and_load
+def record(backend, module, executable_devices, options, *args, **kwargs):
+    name = str(module.operation.attributes["sym_name"]).strip('"')
+    seen.append((name, dict(options.env_option_overrides)))
+    return compile_(backend, module, executable_devices, options, *args, **kwargs)
+c.backend_compile_and_load = record
+import stickslip_jax as ss
+grid = dict(v0=[0.5, 1.5, 2.5], T01=[10.0, 30.0], T02=19.62, t_end=30.0, t_transient=15.0)
+queued = ss.classify_grid(**grid)
+chunks = ss.classify_grid(**grid, execution=ss.Execution(queue=False))
+passes = ("jit__program", "jit_nominal_batch", "jit_twin_batch")
+widths = {n: o.get("xla_cpu_prefer_vector_width", "") for n, o in seen if n in passes}
+print(json.dumps({"widths": widths, "amplitude": [
+    queued.amplitude.values.tolist(), chunks.amplitude.values.tolist()],
+    "stick_class": [queued.stick_class.values.tolist(), chunks.stick_class.values.tolist()]}))
+"""
+
+
+def test_sweeps_compile_with_the_options_and_agree_without_them():
+    runs = {
+        width: _run(
+            _RECORD, STICKSLIP_JAX_COMPILATION_CACHE="off", STICKSLIP_JAX_VECTOR_WIDTH=width
+        )
+        for width in ("512", "off")
+    }
+    out = {}
+    for width, run in runs.items():
+        assert run.returncode == 0, run.stderr
+        out[width] = json.loads(run.stdout.strip().splitlines()[-1])
+    # Both forms' programs (the queue's sharded program, the chunks' two passes) were
+    # compiled with the option, and without it when it is off.
+    names = {"jit__program", "jit_nominal_batch", "jit_twin_batch"}
+    assert out["512"]["widths"] == dict.fromkeys(names, "512")
+    assert out["off"]["widths"] == dict.fromkeys(names, "")
+    for form in (0, 1):  # queued, chunks
+        np.testing.assert_array_equal(
+            out["512"]["stick_class"][form], out["off"]["stick_class"][form]
+        )
+        np.testing.assert_allclose(
+            out["512"]["amplitude"][form], out["off"]["amplitude"][form], rtol=1e-12
+        )
 
 
 @pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="Linux only")

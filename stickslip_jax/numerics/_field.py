@@ -138,7 +138,12 @@ def project(args: Args, t1, y0: dict, y1: dict) -> dict:
     stay_stuck = was_stuck & in_band
     stuck = new_stick | stay_stuck
     snap = new_stick | (stay_stuck & hold)
-    q = y1["q"].at[:, 1::2].set(jnp.where(snap, v0, v1))
+    # ``q.at[:, 1::2].set(where(snap, v0, v1))`` as a select over the whole state: the
+    # same values, without a scatter kernel per step (a lane-step 3-4 % cheaper,
+    # benchmarks/RESULTS.md, section W).
+    copies, size = y1["q"].shape
+    snap_q = jnp.stack([jnp.zeros_like(snap), snap], axis=-1).reshape(copies, size)
+    q = jnp.where(snap_q, v0, y1["q"])
     return {"q": q, "stuck": stuck.astype(y1["stuck"].dtype)}
 
 

@@ -152,8 +152,11 @@ def _projected_step(projected: ProjectedSolver, terms, t0, t1, y0, args, solver_
     inner_state = reset_fsal(inner_state, changed)
     acc = projected.monitor.update(acc, t0, t1, y0, y1_raw, y1, args)
     acc, y1_adjusted = projected.monitor.adjust_state(acc, t0, t1, y1, args)
-    adjusted = jnp.any(y1_adjusted["q"] != y1["q"]) | jnp.any(y1_adjusted["stuck"] != y1["stuck"])
-    inner_state = invalidate_fsal(inner_state, adjusted)
+    if y1_adjusted is not y1:  # a monitor that returns its state unchanged costs nothing
+        adjusted = jnp.any(y1_adjusted["q"] != y1["q"]) | jnp.any(
+            y1_adjusted["stuck"] != y1["stuck"]
+        )
+        inner_state = invalidate_fsal(inner_state, adjusted)
     return y1_adjusted, y_error, dense_info, (inner_state, acc), result
 
 

@@ -36,6 +36,8 @@ import jax.tree_util as jtu
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from .._setup import COMPILER_OPTIONS
+
 __all__ = ["BatchRunner", "batch_runner", "default_devices", "sharded_call"]
 
 #: Seconds between two looks of the calling thread at its workers (so that a
@@ -60,6 +62,12 @@ class BatchRunner:
         self.fn = fn
         self.devices = devices
         self.n_devices = len(devices)
+        # A jitted ``fn`` is compiled as the top-level program of a call, with the
+        # package's XLA options (``_setup.compiler_options``; a nested jit cannot
+        # take them); any other callable is called as it is.
+        self.call = (
+            eqx.filter_jit(fn, compiler_options=COMPILER_OPTIONS) if hasattr(fn, "lower") else fn
+        )
 
     def map(
         self,
@@ -86,7 +94,7 @@ class BatchRunner:
             device = self.devices[0]
             results = []
             for i, b in enumerate(batches):
-                results.append(_to_numpy(self.fn(jax.device_put(b, device), *context)))
+                results.append(_to_numpy(self.call(jax.device_put(b, device), *context)))
                 if on_batch is not None:
                     on_batch(i)
             return results
@@ -97,9 +105,9 @@ class BatchRunner:
         # 9.8 s with jax.eval_shape, which traces the Python-number leaves as arrays).
         # An equinox jit wrapper unpickled in another process (a Dask worker) cannot
         # lower (its ``jax.jit`` object lost its function): then the workers trace.
-        if hasattr(self.fn, "lower"):
+        if hasattr(self.call, "lower"):
             with contextlib.suppress(AttributeError):
-                self.fn.lower(jax.device_put(batches[0], self.devices[0]), *context)
+                self.call.lower(jax.device_put(batches[0], self.devices[0]), *context)
         todo: queue.SimpleQueue = queue.SimpleQueue()
         for i, b in enumerate(batches):
             todo.put((i, b))
@@ -118,7 +126,7 @@ class BatchRunner:
                     except queue.Empty:
                         return
                     try:
-                        out = _to_numpy(self.fn(jax.device_put(b, device), *context))
+                        out = _to_numpy(self.call(jax.device_put(b, device), *context))
                     except BaseException as e:  # re-raised in the calling thread
                         stop.set()
                         done.put((i, None, e))
@@ -188,7 +196,7 @@ class _ShardedCall:
         self.devices = devices
         self.n_devices = len(devices)
         self.mesh = Mesh(np.asarray(devices, dtype=object), (DEVICE_AXIS,))
-        self.call = eqx.filter_jit(self._program)
+        self.call = eqx.filter_jit(self._program, compiler_options=COMPILER_OPTIONS)
 
     def _program(self, stacked, context):
         # Arrays of the context are replicated; its other leaves (static numbers,
