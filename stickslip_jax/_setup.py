@@ -27,13 +27,14 @@ does not compile the sweep again: ``STICKSLIP_JAX_COMPILATION_CACHE`` is a direc
 (``jax_compilation_cache_dir`` / ``JAX_COMPILATION_CACHE_DIR``) is kept.
 
 **Vector width.** XLA's CPU backend vectorises its kernels for 256-bit registers unless
-told otherwise. The package's compiled programs (the sweep passes, ``simulate``,
-``sensitivity``) are compiled with ``xla_cpu_prefer_vector_width=512`` instead
-(:func:`compiler_options`; ``jax.jit(..., compiler_options=...)``, so nothing else of the
-process changes): on an AVX-512 CPU the paper's section took 0.88x the time, with the
-same results bit for bit (benchmarks/RESULTS.md, section W); a CPU without 512-bit
-registers uses what it has. ``STICKSLIP_JAX_VECTOR_WIDTH``: ``512`` (default), ``256``,
-``128`` or ``off`` (XLA's own choice); an ``--xla_cpu_prefer_vector_width`` in the user's
+told otherwise. The programs of the package's sweeps on CPU devices (``classify_grid``'s
+passes, ``simulate``'s chunks: the top-level programs of ``sweep._devices``) are compiled
+with ``xla_cpu_prefer_vector_width=512`` instead (:func:`compiler_options`,
+``jax.jit(..., compiler_options=...)``: nothing else of the process changes). On this
+AVX-512 machine the paper's section took 0.93x the time with it, with the same results
+bit for bit (benchmarks/RESULTS.md, section W); a CPU without 512-bit registers uses
+what it has. ``STICKSLIP_JAX_VECTOR_WIDTH``: ``512`` (default), ``256``, ``128`` or
+``off`` (XLA's own choice); an ``--xla_cpu_prefer_vector_width`` in the user's
 ``XLA_FLAGS`` is kept.
 
 **Memory maps.** On Linux, XLA maps the machine code of every compiled program into the
@@ -67,6 +68,7 @@ __all__ = [
     "MemoryMapWarning",
     "available_cores",
     "compiler_options",
+    "compiler_options_for",
     "configure",
     "keep_memory_maps",
     "memory_maps",
@@ -163,6 +165,14 @@ def compiler_options() -> dict[str, str]:
 
 #: :func:`compiler_options` as read when the package was imported.
 COMPILER_OPTIONS: dict[str, str] = compiler_options()
+
+
+def compiler_options_for(devices) -> dict[str, str]:
+    """The XLA options of a program compiled for ``devices``: :data:`COMPILER_OPTIONS`
+    on CPU devices, none on others (GPU, TPU)."""
+    if devices and all(d.platform == "cpu" for d in devices):
+        return dict(COMPILER_OPTIONS)
+    return {}
 
 
 def configure_compilation_cache() -> None:

@@ -112,6 +112,15 @@ def test_compiler_options_reject_a_bad_width(monkeypatch):
         _setup.compiler_options()
 
 
+def test_compiler_options_only_for_cpu_devices():
+    class Accelerator:
+        platform = "gpu"
+
+    assert _setup.compiler_options_for(jax.devices("cpu")) == _setup.COMPILER_OPTIONS
+    assert _setup.compiler_options_for([Accelerator()]) == {}
+    assert _setup.compiler_options_for([jax.devices("cpu")[0], Accelerator()]) == {}
+
+
 #: A fresh process that records the XLA options every program is compiled with, runs
 #: a small sweep both ways (queued and in chunks) and prints the options and results.
 _RECORD = """

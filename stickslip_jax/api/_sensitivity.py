@@ -10,7 +10,6 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
-from .._setup import COMPILER_OPTIONS
 from ..indicators import CORE_VARIABLES, TwinTest
 from ..io import global_attrs, grid_metadata, parameter_coords
 from ..models import AbstractBeltSystem, with_parameters
@@ -54,7 +53,7 @@ def _check_classification(ds, grid) -> None:
         raise ValueError(f"`classification` has dimensions {extra} that the grid lacks.")
 
 
-@eqx.filter_jit(compiler_options=COMPILER_OPTIONS)
+@eqx.filter_jit
 def _map_kernel(values: dict, template, y0, cfg, wrt: tuple[str, ...]):
     """vmap over points of (A, dA/dp for p in wrt, status code), forward mode."""
 

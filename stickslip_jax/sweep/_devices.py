@@ -36,7 +36,7 @@ import jax.tree_util as jtu
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from .._setup import COMPILER_OPTIONS
+from .._setup import compiler_options_for
 
 __all__ = ["BatchRunner", "batch_runner", "default_devices", "sharded_call"]
 
@@ -63,11 +63,10 @@ class BatchRunner:
         self.devices = devices
         self.n_devices = len(devices)
         # A jitted ``fn`` is compiled as the top-level program of a call, with the
-        # package's XLA options (``_setup.compiler_options``; a nested jit cannot
-        # take them); any other callable is called as it is.
-        self.call = (
-            eqx.filter_jit(fn, compiler_options=COMPILER_OPTIONS) if hasattr(fn, "lower") else fn
-        )
+        # package's XLA options for these devices (``_setup.compiler_options_for``; a
+        # nested jit cannot take them); any other callable is called as it is.
+        options = compiler_options_for(devices)
+        self.call = eqx.filter_jit(fn, compiler_options=options) if hasattr(fn, "lower") else fn
 
     def map(
         self,
@@ -196,7 +195,7 @@ class _ShardedCall:
         self.devices = devices
         self.n_devices = len(devices)
         self.mesh = Mesh(np.asarray(devices, dtype=object), (DEVICE_AXIS,))
-        self.call = eqx.filter_jit(self._program, compiler_options=COMPILER_OPTIONS)
+        self.call = eqx.filter_jit(self._program, compiler_options=compiler_options_for(devices))
 
     def _program(self, stacked, context):
         # Arrays of the context are replicated; its other leaves (static numbers,
