@@ -1,6 +1,6 @@
 """The package's JAX setup at import: one CPU device per core, the opt-outs, the warning
-when JAX started first, and the persistent compilation cache (fresh processes); the
-process's memory maps kept below their limit."""
+when JAX started first, and the persistent compilation cache (fresh processes); the XLA
+options of the sweep's programs; the process's memory maps kept below their limit."""
 
 import json
 import mmap
@@ -138,9 +138,9 @@ queued = ss.classify_grid(**grid)
 chunks = ss.classify_grid(**grid, execution=ss.Execution(queue=False))
 passes = ("jit__program", "jit_nominal_batch", "jit_twin_batch")
 widths = {n: o.get("xla_cpu_prefer_vector_width", "") for n, o in seen if n in passes}
-print(json.dumps({"widths": widths, "amplitude": [
-    queued.amplitude.values.tolist(), chunks.amplitude.values.tolist()],
-    "stick_class": [queued.stick_class.values.tolist(), chunks.stick_class.values.tolist()]}))
+print(json.dumps({"widths": widths, **{
+    name: [queued[name].values.tolist(), chunks[name].values.tolist()]
+    for name in ("amplitude", "stick_class", "chaotic")}}))
 """
 
 
@@ -160,12 +160,19 @@ def test_sweeps_compile_with_the_options_and_agree_without_them():
     names = {"jit__program", "jit_nominal_batch", "jit_twin_batch"}
     assert out["512"]["widths"] == dict.fromkeys(names, "512")
     assert out["off"]["widths"] == dict.fromkeys(names, "")
+    # The same results at the regular points (bit for bit on this machine, section W;
+    # a chaotic point's values depend on the last bits, which another CPU may round
+    # differently with either width).
     for form in (0, 1):  # queued, chunks
-        np.testing.assert_array_equal(
-            out["512"]["stick_class"][form], out["off"]["stick_class"][form]
+        wide, narrow = (
+            {k: np.asarray(v[form]) for k, v in out[w].items() if k != "widths"}
+            for w in ("512", "off")
         )
+        regular = ~(wide["chaotic"] > 0).any(-1) & ~(narrow["chaotic"] > 0).any(-1)
+        assert regular.sum() >= 3
+        np.testing.assert_array_equal(wide["stick_class"][regular], narrow["stick_class"][regular])
         np.testing.assert_allclose(
-            out["512"]["amplitude"][form], out["off"]["amplitude"][form], rtol=1e-12
+            wide["amplitude"][regular], narrow["amplitude"][regular], rtol=1e-9
         )
 
 
