@@ -79,6 +79,8 @@ CACHE_ENV = "STICKSLIP_JAX_COMPILATION_CACHE"
 VECTOR_WIDTH_ENV = "STICKSLIP_JAX_VECTOR_WIDTH"
 _FLAG = "--xla_force_host_platform_device_count"
 _VECTOR_FLAG = "xla_cpu_prefer_vector_width"
+#: The settings of an environment variable that turn a setting off.
+_OFF = ("off", "none", "no", "false", "")
 _warned = False
 _warned_maps = False
 
@@ -102,7 +104,7 @@ def available_cores() -> int:
 
 def _requested() -> int | None:
     setting = os.environ.get(CPU_DEVICES_ENV, "auto").strip().lower()
-    if setting in ("off", "none", "no", "false", ""):
+    if setting in _OFF:
         return None
     if setting == "auto":
         return available_cores()
@@ -154,9 +156,7 @@ def compiler_options() -> dict[str, str]:
     ``off``: none); none when the user's ``XLA_FLAGS`` set the vector width. Read when
     the package is imported (the programs are compiled with it)."""
     setting = os.environ.get(VECTOR_WIDTH_ENV, "512").strip().lower()
-    if setting in ("off", "none", "no", "false", "") or _VECTOR_FLAG in os.environ.get(
-        "XLA_FLAGS", ""
-    ):
+    if setting in _OFF or _VECTOR_FLAG in os.environ.get("XLA_FLAGS", ""):
         return {}
     if setting not in ("128", "256", "512"):
         raise ValueError(f"{VECTOR_WIDTH_ENV} must be 512, 256, 128 or 'off', got {setting!r}.")

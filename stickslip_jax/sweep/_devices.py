@@ -62,11 +62,12 @@ class BatchRunner:
         self.fn = fn
         self.devices = devices
         self.n_devices = len(devices)
-        # A jitted ``fn`` is compiled as the top-level program of a call, with the
-        # package's XLA options for these devices (``_setup.compiler_options_for``; a
-        # nested jit cannot take them); any other callable is called as it is.
+        # With XLA options for these devices (``_setup.compiler_options_for``), a jitted
+        # ``fn`` is wrapped in a top-level jit that carries them (a nested jit cannot);
+        # without, or for any other callable, ``fn`` is called as it is.
         options = compiler_options_for(devices)
-        self.call = eqx.filter_jit(fn, compiler_options=options) if hasattr(fn, "lower") else fn
+        wrap = options and hasattr(fn, "lower")
+        self.call = eqx.filter_jit(fn, compiler_options=options) if wrap else fn
 
     def map(
         self,
