@@ -60,6 +60,19 @@ def test_no_recompilation_across_values(passes_traced_once):
     )
 
 
+def test_grids_of_similar_sizes_share_the_compiled_sweep(passes_traced_once):
+    # The default chunk is a device's share of the points rounded up to a power of two,
+    # so three grids whose shares are 17, 24 and 32 points trace (and compile) each pass
+    # at most once; without the rounding each would compile its own programs.
+    d = len(jax.local_devices())
+    kw = {"T01": 30.0, "T02": 19.62, "t_end": 20.0, "t_transient": 10.0}
+    for share in (17, 24, 32):
+        ds = ss.classify_grid(v0=np.linspace(0.5, 3.0, share * d), **kw)
+        assert ds.attrs["chunk_size"] == 32
+        assert (ds.status.values == 0).all()
+    assert ss.sweep.chunk_size_for(33 * d, None, 2**30) == 64
+
+
 def test_float32_agrees_with_float64():
     f64 = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4)
     f32 = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4, dtype="float32")

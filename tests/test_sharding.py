@@ -57,8 +57,10 @@ SCRIPT = textwrap.dedent(
     # Inside jax.default_device only that device is used.
     with jax.default_device(devices[1]):
         assert batch_runner(nominal_batch).devices == (devices[1],)
-    # Default chunks: at most an equal share of the points per device.
-    assert chunk_size_for(10, None, 2**30) == 5
+    # Default chunks: an equal share of the points per device, rounded up to a power of
+    # two (grids of similar sizes share their compiled programs).
+    assert chunk_size_for(10, None, 2**30) == 8
+    assert chunk_size_for(6, None, 2**30) == 4
     assert chunk_size_for(1000, None, 2**30) == 128
     assert chunk_size_for(10, 7, 2**30) == 7
 
@@ -162,7 +164,7 @@ def test_two_devices_give_the_results_of_one(tmp_path, part):
     kw = {k: v for k, v in KW.items() if k != "n_twins"}
     with jax.default_device(jax.devices()[0]):
         assert batch_runner(nominal_batch).n_devices == 1
-        assert chunk_size_for(10, None, 2**30) == 10
+        assert chunk_size_for(10, None, 2**30) == 16
         ds = ss.classify_grid(**kw, indicators=("twin", ss.EnsembleTest(n_twins=KW["n_twins"])))
         tr = ss.simulate(**SIM)
     for name in ds.data_vars:

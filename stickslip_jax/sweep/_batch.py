@@ -95,7 +95,11 @@ def chunk_size_for(
     ``max_points`` caps the default (``None``: :func:`default_max_chunk_points`), and so
     does an equal share of the points between the devices
     (:func:`~stickslip_jax._sharding.default_devices`), so that a small grid still
-    keeps every device busy; neither applies to an explicit ``chunk_size``.
+    keeps every device busy; neither applies to an explicit ``chunk_size``. The share
+    is rounded up to a power of two: the compiled programs' shapes follow the chunk
+    size, so grids of similar sizes (40, 44 or 48 points) share one compilation
+    instead of compiling again (about 8 s each on the paper's system; the padded lanes
+    of a small grid cost far less; benchmarks/RESULTS.md, section X).
     """
     if chunk_size is not None:
         if not (
@@ -112,7 +116,12 @@ def chunk_size_for(
     fit = max(1, int(memory_budget // bytes_per_point))
     cap = default_max_chunk_points() if max_points is None else max_points
     share = -(-n_points // len(default_devices()))
-    return int(min(fit, n_points, cap, share))
+    return int(min(fit, cap, _power_of_two_at_least(share)))
+
+
+def _power_of_two_at_least(n: int) -> int:
+    """The smallest power of two ``>= n`` (1 for ``n <= 1``)."""
+    return 1 << max(int(n) - 1, 0).bit_length()
 
 
 def default_max_chunk_points() -> int:
@@ -205,16 +214,17 @@ class Sweep:
         return SORT_GROUP_CHUNKS * self.runners[0].n_devices
 
     def queue_points(self, group_points: int) -> int:
-        """Points ``P`` of each device's queue for a group of ``group_points``: a
-        multiple of ``chunk_size`` (the lanes), the same for every group of the sweep
-        when ``n_points`` is known."""
+        """Points ``P`` of each device's queue for a group of ``group_points``:
+        ``chunk_size`` (the lanes) times a power of two (at most ``SORT_GROUP_CHUNKS``,
+        so that sweeps of similar sizes share the compiled queue), the same for every
+        group of the sweep when ``n_points`` is known."""
         n_devices = self.runners[0].n_devices
         lanes = self.chunk_size
         need = math.ceil(math.ceil(group_points / n_devices) / lanes)
         if self.n_points is not None:
             whole = math.ceil(math.ceil(self.n_points / n_devices) / lanes)
             need = max(need, min(SORT_GROUP_CHUNKS, whole))
-        return lanes * need
+        return lanes * min(_power_of_two_at_least(need), max(need, SORT_GROUP_CHUNKS))
 
 
 def compute_group(sweep: Sweep, points, bounds, report=None, stats=None) -> list[dict]:
