@@ -94,12 +94,15 @@ def chunk_size_for(
 
     ``max_points`` caps the default (``None``: :func:`default_max_chunk_points`), and so
     does an equal share of the points between the devices
-    (:func:`~stickslip_jax._sharding.default_devices`), so that a small grid still
-    keeps every device busy; neither applies to an explicit ``chunk_size``. The share
-    is rounded up to a power of two: the compiled programs' shapes follow the chunk
-    size, so grids of similar sizes (40, 44 or 48 points) share one compilation
-    instead of compiling again (about 8 s each on the paper's system; the padded lanes
-    of a small grid cost far less; benchmarks/RESULTS.md, section X).
+    (:func:`~stickslip_jax.sweep.default_devices`), rounded up to a power of two;
+    neither applies to an explicit ``chunk_size``. The share keeps a small grid from
+    landing in one chunk (the queue deals the points to all devices in turn whatever
+    the chunk size; in chunks, ``queue=False``, a grid just above a power of two may
+    leave a device without one). The rounding is there because the compiled programs'
+    shapes follow the chunk size: grids of similar sizes (40, 44 or 48 points) share
+    one compilation instead of compiling again (about 8 s each on the paper's system;
+    a padded lane costs a lane's work: up to 1.26x the run of a small grid, measured;
+    benchmarks/RESULTS.md, section X).
     """
     if chunk_size is not None:
         if not (
