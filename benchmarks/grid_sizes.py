@@ -4,9 +4,11 @@ A user refining a section calls ``classify_grid`` on one grid after another, eac
 little larger. The compiled programs' shapes follow the chunk size (the lanes) and the
 queue's length, so a grid of a new size may compile the sweep again (about 8 s on this
 machine) although it runs in a fraction of a second. This script runs the same sequence
-of grids (the paper's section, T02 = 19.62, full protocol, from 40 to 480 points) in one
-fresh process per commit, JAX's persistent compilation cache off (``--cache off``, the
-default: grid sizes not seen before, as on a new machine) or on, and reports per grid:
+of grids (the paper's section, T02 = 19.62, full protocol; ``--grids notebook``, the
+default: from 40 to 480 points; ``--grids small``: single points and grids of 2 to 16
+points, as a user probes a few parameter values) in one fresh process per commit,
+JAX's persistent compilation cache off (``--cache off``, the default: grid sizes not
+seen before, as on a new machine) or on, and reports per grid:
 the wall time of the call, the backend compilations and traces it caused (JAX's
 ``/jax/core/compile/*`` events), the chunk size, and whether the two commits' Datasets
 agree bit for bit (``amplitude``, ``chaotic``, ``n_steps``, ``status``).
@@ -18,6 +20,7 @@ Usage::
 
     python benchmarks/grid_sizes.py --a HEAD~1 --b HEAD --rounds 2 \\
         --json benchmarks/build/grid_sizes.json
+    python benchmarks/grid_sizes.py --grids small --a HEAD~1 --b HEAD --rounds 2
 """
 
 from __future__ import annotations
@@ -37,11 +40,25 @@ import numpy as np
 from ab_commits import WORKTREE, prepare
 
 #: (belt speeds, T01 values) of the grids, in the order a user might try them.
-GRIDS = [(10, 4), (11, 4), (12, 4), (15, 4), (20, 5), (24, 5), (20, 8), (34, 6), (40, 10), (40, 12)]
+GRID_SETS = {
+    "notebook": [
+        (10, 4),
+        (11, 4),
+        (12, 4),
+        (15, 4),
+        (20, 5),
+        (24, 5),
+        (20, 8),
+        (34, 6),
+        (40, 10),
+        (40, 12),
+    ],
+    "small": [(1, 1), (2, 1), (3, 1), (5, 1), (4, 2), (3, 3), (6, 2), (8, 2)],
+}
 SAVED = ("amplitude", "chaotic", "n_steps", "status")
 
 
-def child(save: str) -> None:
+def child(save: str, grids: list) -> None:
     from jax._src import monitoring
 
     import stickslip_jax as ss
@@ -49,7 +66,7 @@ def child(save: str) -> None:
     events: collections.Counter = collections.Counter()
     monitoring.register_event_duration_secs_listener(lambda e, d, **k: events.update([e]))
     rows, arrays = [], {}
-    for i, (nv, nt) in enumerate(GRIDS):
+    for i, (nv, nt) in enumerate(grids):
         events.clear()
         t = time.perf_counter()
         ds = ss.classify_grid(
@@ -71,11 +88,11 @@ def child(save: str) -> None:
     print(json.dumps({"package": ss.__file__, "rows": rows}))
 
 
-def run(checkout: dict, save: Path, cache: str) -> dict:
+def run(checkout: dict, save: Path, cache: str, grids: str) -> dict:
     env = {**os.environ, "PYTHONPATH": checkout["path"]}
     if cache == "off":
         env["STICKSLIP_JAX_COMPILATION_CACHE"] = "off"
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", str(save)]
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", str(save), "--grids", grids]
     proc = subprocess.run(cmd, cwd=checkout["path"], env=env, capture_output=True, text=True)
     if proc.returncode != 0:
         sys.stderr.write(proc.stderr)
@@ -87,11 +104,11 @@ def run(checkout: dict, save: Path, cache: str) -> dict:
     return rec
 
 
-def same(path_a: Path, path_b: Path) -> list[bool]:
+def same(path_a: Path, path_b: Path, n: int) -> list[bool]:
     a, b = np.load(path_a), np.load(path_b)
     return [
         all(np.array_equal(a[f"{i}_{k}"], b[f"{i}_{k}"], equal_nan=True) for k in SAVED)
-        for i in range(len(GRIDS))
+        for i in range(n)
     ]
 
 
@@ -102,11 +119,13 @@ def main(argv=None) -> int:
     p.add_argument("--b", default=WORKTREE)
     p.add_argument("--rounds", type=int, default=1)
     p.add_argument("--cache", choices=("on", "off"), default="off")
+    p.add_argument("--grids", choices=tuple(GRID_SETS), default="notebook")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
     if args.child:
-        child(args.child)
+        child(args.child, GRID_SETS[args.grids])
         return 0
+    grids = GRID_SETS[args.grids]
     info = C.machine_info(load_before=os.getloadavg())
     C.print_info(info)
     checkouts = [prepare(args.a), prepare(args.b)]
@@ -117,13 +136,13 @@ def main(argv=None) -> int:
             saves = {}
             for name, checkout in zip(("A", "B"), checkouts, strict=True):
                 saves[name] = Path(tmp) / f"{name}{r}.npz"
-                runs[name].append(run(checkout, saves[name], args.cache))
-            agree.append(same(saves["A"], saves["B"]))
+                runs[name].append(run(checkout, saves[name], args.cache, args.grids))
+            agree.append(same(saves["A"], saves["B"], len(grids)))
     info["load_after"] = os.getloadavg()
     for name, checkout in zip(("A", "B"), checkouts, strict=True):
         print(f"{name}: {checkout['commit'][:12]} {checkout['subject']}")
     rows = []
-    for i, (nv, nt) in enumerate(GRIDS):
+    for i, (nv, nt) in enumerate(grids):
         row = [nv * nt]
         for name in ("A", "B"):
             walls = [rec["rows"][i]["wall_s"] for rec in runs[name]]

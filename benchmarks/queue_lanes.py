@@ -143,7 +143,7 @@ def part_lanes(out: dict) -> None:
         )
         n = grid.size
         size = chunk_size_for(n, None, 2**30)
-        sweep = Sweep(CLASSIFY_QUEUED, context, size, dt, n_points=n)
+        sweep = Sweep(CLASSIFY_QUEUED, context, size, dt)
         bounds = list(iter_chunks(n, size))
         compute_group(sweep, grid.points, bounds)  # compiles
         stats: list[dict] = []

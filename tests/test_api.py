@@ -12,6 +12,7 @@ import pytest
 import xarray as xr
 
 import stickslip_jax as ss
+from stickslip_jax._setup import available_cores
 
 CHUNK = 4  # one compiled chunk shape shared by the tests
 
@@ -299,26 +300,20 @@ def test_regularisation_checks():
 
 
 def test_main_job_shards_over_cpu_devices(tmp_path):
-    """The CLI starts JAX with one CPU device per core; the results equal one device's."""
+    """``--cpu-devices 1`` starts JAX with one CPU device; its results equal those of this
+    process, which has one device per core (the package's default)."""
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     env["JAX_PLATFORMS"] = "cpu"
-    out = {}
-    for n in (1, 2):
-        command = [sys.executable, "-m", "stickslip_jax", "--v0", "1.0,2.5", "--T0", "0.5,30"]
-        command += ["--output", str(tmp_path / str(n)), "--no-plot", "--no-progress"]
-        command += ["--cpu-devices", str(n)]
-        run = subprocess.run(
-            command,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=600,
-            check=True,
-        )
-        assert f"points on {n} device(s)" in run.stdout
-        out[n] = xr.load_dataset(tmp_path / str(n) / "section_T02_19.62.nc")
-    for name, var in out[1].data_vars.items():
-        np.testing.assert_allclose(out[2][name].values, var.values, rtol=1e-10, err_msg=name)
+    command = [sys.executable, "-m", "stickslip_jax", "--v0", "1.0,2.5", "--T0", "0.5,30"]
+    command += ["--output", str(tmp_path), "--no-plot", "--no-progress", "--cpu-devices", "1"]
+    run = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600, check=True)
+    assert "points on 1 device(s)" in run.stdout
+    one = xr.load_dataset(tmp_path / "section_T02_19.62.nc")
+    assert jax.local_device_count() == available_cores()
+    here = ss.classify_grid(v0=np.array([1.0, 2.5]), T01=np.array([0.5, 30.0]), T02=19.62)
+    assert set(here.data_vars) == set(one.data_vars)
+    for name, var in one.data_vars.items():
+        np.testing.assert_array_equal(here[name].values, var.values, err_msg=name)
 
 
 def test_init_cpu_devices_leaves_the_environment_alone(monkeypatch):

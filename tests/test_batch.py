@@ -62,15 +62,22 @@ def test_no_recompilation_across_values(passes_traced_once):
 
 def test_grids_of_similar_sizes_share_the_compiled_sweep(passes_traced_once):
     # The default chunk is a device's share of the points rounded up to a power of two,
-    # so three grids whose shares are 17, 24 and 32 points trace (and compile) each pass
-    # at most once; without the rounding each would compile its own programs.
+    # and at least MIN_CHUNK_POINTS (8), so a single point and grids whose shares are 3
+    # and 8 points trace (and compile) each pass at most once; without the rounding or
+    # the minimum each would compile its own programs. A queue's length follows its
+    # lanes alone, so 3 chunks of 8 per device (24 points) use the same programs.
     d = len(jax.local_devices())
     kw = {"T01": 30.0, "T02": 19.62, "t_end": 20.0, "t_transient": 10.0}
-    for share in (17, 24, 32):
-        ds = ss.classify_grid(v0=np.linspace(0.5, 3.0, share * d), **kw)
-        assert ds.attrs["chunk_size"] == 32
+    assert ss.sweep.MIN_CHUNK_POINTS == 8
+    for n, chunk in ((1, None), (3 * d, None), (8 * d, None), (24 * d, 8)):
+        ds = ss.classify_grid(v0=np.linspace(0.5, 3.0, n), **kw, chunk_size=chunk)
+        assert ds.attrs["chunk_size"] == 8
         assert (ds.status.values == 0).all()
-    assert ss.sweep.chunk_size_for(33 * d, None, 2**30) == 64
+    for share, chunk in ((9, 16), (17, 32), (24, 32), (33, 64)):
+        assert ss.sweep.chunk_size_for(share * d, None, 2**30) == chunk
+    # The memory budget and the cap still win over the minimum.
+    assert ss.sweep.chunk_size_for(d, None, 3 * ss.sweep.BYTES_PER_POINT) == 3
+    assert ss.sweep.chunk_size_for(d, None, 2**30, max_points=2) == 2
 
 
 def test_float32_agrees_with_float64():

@@ -4,14 +4,15 @@ Each notebook reads ``STICKSLIP_NOTEBOOK_QUICK=1`` from the environment, which t
 inherits from this process, and then runs a coarse grid. A cell that raises fails the test
 with the cell's traceback. New notebooks are picked up by the glob.
 
-The kernels share JAX's persistent compilation cache in ``.pytest_cache`` (unless
-``JAX_COMPILATION_CACHE_DIR`` is already set), so that a notebook does not recompile what
-the one before it compiled (the grids have the same shape), and a rerun compiles little.
+The kernels use the package's persistent compilation cache as a user's notebook does
+(``STICKSLIP_JAX_COMPILATION_CACHE``, default ``~/.cache/stickslip_jax/jax``), shared
+with the other tests and their subprocesses: a notebook does not recompile what the one
+before it, or another test, compiled (the same system, indicators and chunk shape), and
+a rerun compiles little.
 """
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -41,11 +42,8 @@ def test_notebooks_found():
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_runs(path: Path, monkeypatch: pytest.MonkeyPatch, request: pytest.FixtureRequest):
+def test_notebook_runs(path: Path, monkeypatch: pytest.MonkeyPatch):
     monkeypatch.setenv("STICKSLIP_NOTEBOOK_QUICK", "1")
-    cache = getattr(request.config, "cache", None)  # None under -p no:cacheprovider
-    if cache is not None and not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(cache.mkdir("jax_compilation_cache")))
     size = path.stat().st_size
     assert size < MAX_NOTEBOOK_BYTES, f"{path.name} is {size} bytes: clear its outputs"
     nb = nbformat.read(path, as_version=4)

@@ -71,12 +71,9 @@ def test_every_status_flag():
 
 def test_memory_budget_sets_the_chunk_size():
     kw = {"v0": np.linspace(1.0, 3.0, 7), "T01": 30.0, "T02": 19.62, "t_end": 20.0}
+    # (That the chunk size changes no result is test_batch.py's.)
     ds = ss.classify_grid(**kw, t_transient=10.0, memory_budget=3 * BYTES_PER_POINT)
-    assert ds.attrs["chunk_size"] == 3
-    one = ss.classify_grid(**kw, t_transient=10.0, chunk_size=7)
-    assert one.attrs["chunk_size"] == 7
-    for name in ("amplitude", "divergence", "n_steps"):  # chunking changes no result
-        np.testing.assert_array_equal(ds[name].values, one[name].values)
+    assert ds.attrs["chunk_size"] == 3 and (ds.status == 0).all()
     # A chain of 4 blocks needs twice the memory per point of the paper's 2 masses.
     chain = ss.classify_grid(
         models.SpringBlockChain(4),

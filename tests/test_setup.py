@@ -121,59 +121,55 @@ def test_compiler_options_only_for_cpu_devices():
     assert _setup.compiler_options_for([jax.devices("cpu")[0], Accelerator()]) == {}
 
 
-#: A fresh process that records the XLA options every program is compiled with, runs
-#: a small sweep both ways (queued and in chunks) and prints the options and results.
+#: A fresh process that records the XLA options every program is compiled with (or
+#: looked up with in the persistent compilation cache, whose key includes them), runs a
+#: small sweep in one form (``QUEUE``: queued or in chunks) and prints the options and
+#: results.
 _RECORD = """
 import json, jax._src.compiler as c
 seen = []
-compile_ = c.backend_compile_and_load
-def record(backend, module, executable_devices, options, *args, **kwargs):
+compile_ = c.compile_or_get_cached
+def record(backend, module, devices, options, *args, **kwargs):
     name = str(module.operation.attributes["sym_name"]).strip('"')
     seen.append((name, dict(options.env_option_overrides)))
-    return compile_(backend, module, executable_devices, options, *args, **kwargs)
-c.backend_compile_and_load = record
+    return compile_(backend, module, devices, options, *args, **kwargs)
+c.compile_or_get_cached = record
 import stickslip_jax as ss
 grid = dict(v0=[0.5, 1.5, 2.5], T01=[10.0, 30.0], T02=19.62, t_end=30.0, t_transient=15.0)
-queued = ss.classify_grid(**grid)
-chunks = ss.classify_grid(**grid, execution=ss.Execution(queue=False))
+ds = ss.classify_grid(**grid, execution=ss.Execution(queue=QUEUE))
 passes = ("jit__program", "jit_nominal_batch", "jit_twin_batch")
 widths = {n: o.get("xla_cpu_prefer_vector_width", "") for n, o in seen if n in passes}
 print(json.dumps({"widths": widths, **{
-    name: [queued[name].values.tolist(), chunks[name].values.tolist()]
-    for name in ("amplitude", "stick_class", "chaotic")}}))
+    name: ds[name].values.tolist() for name in ("amplitude", "stick_class", "chaotic")}}))
 """
 
+#: The programs of each form: the queue's sharded program, the chunks' two passes.
+_PROGRAMS = {"queued": {"jit__program"}, "chunks": {"jit_nominal_batch", "jit_twin_batch"}}
 
-def test_sweeps_compile_with_the_options_and_agree_without_them():
-    runs = {
-        width: _run(
-            _RECORD, STICKSLIP_JAX_COMPILATION_CACHE="off", STICKSLIP_JAX_VECTOR_WIDTH=width
-        )
-        for width in ("512", "off")
-    }
+
+@pytest.mark.parametrize("form", ["queued", pytest.param("chunks", marks=pytest.mark.slow)])
+def test_sweeps_compile_with_the_options_and_agree_without_them(form):
+    # With the compilation cache as a user has it: a program another test (or an
+    # earlier run) compiled with the same options is read back, not compiled again.
+    code = _RECORD.replace("QUEUE", str(form == "queued"))
+    runs = {width: _run(code, STICKSLIP_JAX_VECTOR_WIDTH=width) for width in ("512", "off")}
     out = {}
     for width, run in runs.items():
         assert run.returncode == 0, run.stderr
         out[width] = json.loads(run.stdout.strip().splitlines()[-1])
-    # Both forms' programs (the queue's sharded program, the chunks' two passes) were
-    # compiled with the option, and without it when it is off.
-    names = {"jit__program", "jit_nominal_batch", "jit_twin_batch"}
-    assert out["512"]["widths"] == dict.fromkeys(names, "512")
-    assert out["off"]["widths"] == dict.fromkeys(names, "")
+    # The form's programs were compiled with the option, and without it when it is off.
+    assert out["512"]["widths"] == dict.fromkeys(_PROGRAMS[form], "512")
+    assert out["off"]["widths"] == dict.fromkeys(_PROGRAMS[form], "")
     # The same results at the regular points (bit for bit on this machine, section W;
     # a chaotic point's values depend on the last bits, which another CPU may round
     # differently with either width).
-    for form in (0, 1):  # queued, chunks
-        wide, narrow = (
-            {k: np.asarray(v[form]) for k, v in out[w].items() if k != "widths"}
-            for w in ("512", "off")
-        )
-        regular = ~(wide["chaotic"] > 0).any(-1) & ~(narrow["chaotic"] > 0).any(-1)
-        assert regular.sum() >= 3
-        np.testing.assert_array_equal(wide["stick_class"][regular], narrow["stick_class"][regular])
-        np.testing.assert_allclose(
-            wide["amplitude"][regular], narrow["amplitude"][regular], rtol=1e-9
-        )
+    wide, narrow = (
+        {k: np.asarray(v) for k, v in out[w].items() if k != "widths"} for w in ("512", "off")
+    )
+    regular = ~(wide["chaotic"] > 0).any(-1) & ~(narrow["chaotic"] > 0).any(-1)
+    assert regular.sum() >= 3
+    np.testing.assert_array_equal(wide["stick_class"][regular], narrow["stick_class"][regular])
+    np.testing.assert_allclose(wide["amplitude"][regular], narrow["amplitude"][regular], rtol=1e-9)
 
 
 @pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="Linux only")

@@ -1,6 +1,8 @@
 """All local devices: the queue of solves as one program over two (forced) CPU devices,
-and (slow) chunks shared between them, give the results of one device. Multi-device runs
-happen in a subprocess with ``XLA_FLAGS=--xla_force_host_platform_device_count=2``."""
+and (slow) chunks shared between them, give the results of one device, bit for bit.
+Multi-device runs happen in a subprocess with
+``XLA_FLAGS=--xla_force_host_platform_device_count=2``, which compares them with the same
+calls on one of its devices (``jax.default_device``)."""
 
 import json
 import os
@@ -10,10 +12,8 @@ import textwrap
 from pathlib import Path
 
 import jax
-import numpy as np
 import pytest
 
-import stickslip_jax as ss
 from stickslip_jax.sweep import batch_runner, chunk_size_for, nominal_batch, sharded_call
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,12 +27,10 @@ KW = {
     "t_transient": 10.0,
     "chunk_size": 3,
     # The twin ensemble (``ss.EnsembleTest(n_twins=...)``, see ``_ensemble``): its
-    # directions come from its seed alone, the same on any device. (The twin test's
-    # device invariance is checked by the chunk loop in SCRIPT.)
+    # directions come from its seed alone, the same on any device.
     "n_twins": 4,
 }
 SIM = {"v0": [1.0, 2.0, 3.0], "T01": 30.0, "T02": 19.62, "t_end": 4.0, "dt_save": 0.5}
-FLOATS = ("amplitude", "divergence", "max_stick_time", "stick_fraction")
 
 SCRIPT = textwrap.dedent(
     """
@@ -58,9 +56,10 @@ SCRIPT = textwrap.dedent(
     with jax.default_device(devices[1]):
         assert batch_runner(nominal_batch).devices == (devices[1],)
     # Default chunks: an equal share of the points per device, rounded up to a power of
-    # two (grids of similar sizes share their compiled programs).
+    # two and at least 8 (grids of similar sizes share their compiled programs).
     assert chunk_size_for(10, None, 2**30) == 8
-    assert chunk_size_for(6, None, 2**30) == 4
+    assert chunk_size_for(6, None, 2**30) == 8
+    assert chunk_size_for(40, None, 2**30) == 32
     assert chunk_size_for(1000, None, 2**30) == 128
     assert chunk_size_for(10, 7, 2**30) == 7
 
@@ -93,45 +92,50 @@ SCRIPT = textwrap.dedent(
     assert out["y"].tolist() == [[1.0, 3.0], [5.0, 7.0]], out
     assert out["y"].dtype == np.float64 and out["n"].tolist() == [4, 6]
 
-    # The queue of solves (and with ``full`` the chunk loop) on one device and on both:
-    # bitwise the same.
-    dt = np.dtype("float64")
-    system = models.TwoMassBelt()
-    grid = make_grid(system, {k: kw[k] for k in ("v0", "T01", "T02")})
-    with jax.enable_x64(True):
-        protocol = resolve_protocol(
-            Protocol(t_end=kw["t_end"], t_transient=kw["t_transient"]), system, dt)
-        # With the maxima (a monitor in the nominal pass, a trailing buffer dimension).
-        numerics = resolve_numerics(Numerics(), resolve_indicators(
-            ("twin", "maxima"), t_transient=kw["t_transient"], t_end=kw["t_end"], dtype=dt))
-        size = chunk_size_for(grid.size, kw["chunk_size"], 2**30)
-        context = (template_of(system), protocol, numerics)
-        one, *others = [
-            run_chunks(Sweep(CLASSIFY_QUEUED, context, size, dt, d, grid.size), grid.points)
-            for d in (devices[:1], None)
-        ]
-        if full:
-            others += [
-                run_chunks(Sweep(CLASSIFY, context, size, dt, d), grid.points)
+    if full:
+        # The queue of solves and the chunk loop, called directly, on one device and on
+        # both: bitwise the same.
+        dt = np.dtype("float64")
+        system = models.TwoMassBelt()
+        grid = make_grid(system, {k: kw[k] for k in ("v0", "T01", "T02")})
+        with jax.enable_x64(True):
+            protocol = resolve_protocol(
+                Protocol(t_end=kw["t_end"], t_transient=kw["t_transient"]), system, dt)
+            # With the maxima (a monitor in the nominal pass, a trailing buffer dimension).
+            numerics = resolve_numerics(Numerics(), resolve_indicators(
+                ("twin", "maxima"), t_transient=kw["t_transient"], t_end=kw["t_end"], dtype=dt))
+            size = chunk_size_for(grid.size, kw["chunk_size"], 2**30)
+            context = (template_of(system), protocol, numerics)
+            one, *others = [
+                run_chunks(Sweep(sweep, context, size, dt, d), grid.points)
+                for sweep in (CLASSIFY_QUEUED, CLASSIFY)
                 for d in (devices[:1], None)
             ]
-    assert one["maxima"].shape[1:] == (2, 32) and (one["n_maxima"] > 0).all()
-    for name in one:
-        for other in others:
-            assert one[name].dtype == other[name].dtype, name
-            assert np.array_equal(one[name], other[name], equal_nan=True), name
+        assert one["maxima"].shape[1:] == (2, 32) and (one["n_maxima"] > 0).all()
+        for name in one:
+            for other in others:
+                assert one[name].dtype == other[name].dtype, name
+                assert np.array_equal(one[name], other[name], equal_nan=True), name
 
-    ds = ss.classify_grid(**kw)
+    # classify_grid (the queue of solves; the twin test, its ensemble and the maxima)
+    # and simulate on both devices and on one: bitwise the same.
+    kw["indicators"] = (*kw["indicators"], "maxima")
+    ds, tr = ss.classify_grid(**kw), ss.simulate(**sim)
+    with jax.default_device(devices[0]):
+        assert batch_runner(nominal_batch).n_devices == 1
+        ds_one, tr_one = ss.classify_grid(**kw), ss.simulate(**sim)
+    assert (ds.status == 0).all() and (ds.n_maxima > 0).all()
+    assert set(ds.data_vars) == set(ds_one.data_vars)
+    for name in ds.data_vars:
+        assert ds[name].dtype == ds_one[name].dtype, name
+        assert np.array_equal(ds[name].values, ds_one[name].values, equal_nan=True), name
+    for name in ("position", "velocity", "stuck"):
+        assert np.array_equal(getattr(tr, name).values, getattr(tr_one, name).values), name
     if full:
         stored = ss.classify_grid(**kw, store=store)
-        for name in ("amplitude", "chaos_probability", "divergence_median"):
-            assert np.array_equal(ds[name].values, stored[name].values), name
-    tr = ss.simulate(**sim)
-    print(json.dumps({
-        **{k: np.asarray(ds[k].values).ravel().tolist() for k in ds.data_vars},
-        "position": tr.position.values.ravel().tolist(),
-        "stuck": tr.stuck.values.ravel().tolist(),
-    }))
+        for name in ("amplitude", "chaos_probability", "divergence_median", "maxima"):
+            assert np.array_equal(ds[name].values, stored[name].values, equal_nan=True), name
+    print(json.dumps({"variables": sorted(ds.data_vars), "points": int(ds.status.size)}))
     """
 )
 
@@ -140,9 +144,9 @@ SCRIPT = textwrap.dedent(
     "part", ["queue", pytest.param("full", marks=pytest.mark.slow)], ids=["queue", "full"]
 )
 def test_two_devices_give_the_results_of_one(tmp_path, part):
-    """The default form (the queue of solves); ``full``: also the chunk loop on one
-    and two devices and a store (slow: their own compilations, 45 s against 31 s alone
-    with a filled compilation cache)."""
+    """The default form (the queue of solves) through ``classify_grid`` and ``simulate``;
+    ``full``: also the queue and the chunk loop called directly, and a store (slow:
+    their own compilations)."""
     env = {
         **os.environ,
         "JAX_PLATFORMS": "cpu",
@@ -159,22 +163,13 @@ def test_two_devices_give_the_results_of_one(tmp_path, part):
     )
     assert proc.returncode == 0, proc.stderr
     got = json.loads(proc.stdout.strip().splitlines()[-1])
-
-    # This process on one of its devices.
-    kw = {k: v for k, v in KW.items() if k != "n_twins"}
+    assert got["points"] == 8 and {"maxima", "chaos_probability", "divergence"} <= set(
+        got["variables"]
+    )
+    # This process on one of its devices: the default chunk is the grid's share.
     with jax.default_device(jax.devices()[0]):
         assert batch_runner(nominal_batch).n_devices == 1
         assert chunk_size_for(10, None, 2**30) == 16
-        ds = ss.classify_grid(**kw, indicators=("twin", ss.EnsembleTest(n_twins=KW["n_twins"])))
-        tr = ss.simulate(**SIM)
-    for name in ds.data_vars:
-        want = ds[name].values.ravel()
-        if name in FLOATS:
-            np.testing.assert_allclose(got[name], want, rtol=1e-12, atol=0)
-        else:
-            np.testing.assert_array_equal(got[name], want)
-    np.testing.assert_allclose(got["position"], tr.position.values.ravel(), rtol=1e-12, atol=0)
-    np.testing.assert_array_equal(got["stuck"], tr.stuck.values.ravel())
 
 
 def test_single_device_runner():

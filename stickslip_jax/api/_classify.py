@@ -225,7 +225,6 @@ def classify_grid(
             (template_of(system), rprot, rnum),
             size,
             dt,
-            n_points=grid.size,
         )
         bar = Progress(grid.size, enabled=progress, label="classify_grid")
         variables = [*CORE_VARIABLES, *(v for ind in resolved for v in ind.variables())]

@@ -4,6 +4,7 @@ from ._batch import (
     BYTES_PER_POINT as BYTES_PER_POINT,
     CPU_CHUNK_POINTS as CPU_CHUNK_POINTS,
     FIRST_PASS_SHARE as FIRST_PASS_SHARE,
+    MIN_CHUNK_POINTS as MIN_CHUNK_POINTS,
     SORT_GROUP_CHUNKS as SORT_GROUP_CHUNKS,
     Sweep as Sweep,
     chunk_size_for as chunk_size_for,

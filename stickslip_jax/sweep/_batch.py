@@ -48,6 +48,7 @@ __all__ = [
     "BYTES_PER_POINT",
     "CPU_CHUNK_POINTS",
     "FIRST_PASS_SHARE",
+    "MIN_CHUNK_POINTS",
     "SORT_GROUP_CHUNKS",
     "Sweep",
     "chunk_size_for",
@@ -72,6 +73,12 @@ BYTES_PER_POINT: int = 16 * 1024
 #: there only the memory budget limits a chunk.
 CPU_CHUNK_POINTS: int = 128
 
+#: The fewest points of a default chunk (unless the memory budget fits fewer): every
+#: grid of up to this many points per device shares one compiled sweep (a notebook's
+#: single points and small grids compile once), and a lane without a point costs only
+#: its share of the vectorised step (an idle lane of the queue takes no steps).
+MIN_CHUNK_POINTS: int = 8
+
 #: Chunks per local device of a group: the chunks of a group are computed together,
 #: each pass shared between the devices, and the points of a two-pass sweep
 #: (:class:`TwoPassBatch`) are sorted over the whole group for its second pass. More
@@ -94,15 +101,17 @@ def chunk_size_for(
 
     ``max_points`` caps the default (``None``: :func:`default_max_chunk_points`), and so
     does an equal share of the points between the devices
-    (:func:`~stickslip_jax.sweep.default_devices`), rounded up to a power of two;
-    neither applies to an explicit ``chunk_size``. The share keeps a small grid from
-    landing in one chunk (the queue deals the points to all devices in turn whatever
-    the chunk size; in chunks, ``queue=False``, a grid just above a power of two may
-    leave a device without one). The rounding is there because the compiled programs'
-    shapes follow the chunk size: grids of similar sizes (40, 44 or 48 points) share
-    one compilation instead of compiling again (about 8 s each on the paper's system;
-    a padded lane costs a lane's work: up to 1.26x the run of a small grid, measured;
-    benchmarks/RESULTS.md, section X).
+    (:func:`~stickslip_jax.sweep.default_devices`), rounded up to a power of two and at
+    least :data:`MIN_CHUNK_POINTS`; neither applies to an explicit ``chunk_size``. The
+    share keeps a grid from landing in one chunk (the queue deals the points to all
+    devices in turn whatever the chunk size; in chunks, ``queue=False``, a grid just
+    above a power of two, or of fewer than ``MIN_CHUNK_POINTS`` per device, may leave a
+    device without one). The rounding and the minimum are there because the compiled
+    programs' shapes follow the chunk size: grids of similar sizes (40, 44 or 48
+    points; any grid of up to 8 points per device) share one compilation instead of
+    compiling again (about 8 s each on the paper's system; a padded lane costs a lane's
+    work: up to 1.26x the run of a small grid, and a single point 0.09 -> 0.13 s on 8
+    lanes, measured; benchmarks/RESULTS.md, sections X and Y).
     """
     if chunk_size is not None:
         if not (
@@ -119,7 +128,7 @@ def chunk_size_for(
     fit = max(1, int(memory_budget // bytes_per_point))
     cap = default_max_chunk_points() if max_points is None else max_points
     share = -(-n_points // len(default_devices()))
-    return int(min(fit, cap, _power_of_two_at_least(share)))
+    return int(min(fit, cap, max(MIN_CHUNK_POINTS, _power_of_two_at_least(share))))
 
 
 def _power_of_two_at_least(n: int) -> int:
@@ -194,9 +203,6 @@ class Sweep:
       :class:`TwoPassBatch`; ``context``: ``(template, protocol, numerics)``.
     - ``chunk_size``, ``dtype``; ``devices`` (default
       :func:`~stickslip_jax.sweep.default_devices`).
-    - ``n_points``: the points of the whole sweep, when known; a queued
-      :class:`TwoPassBatch` sizes its queues by it (one queue length for every group,
-      so one compiled function).
     """
 
     fn: Callable | TwoPassBatch
@@ -204,7 +210,6 @@ class Sweep:
     chunk_size: int
     dtype: np.dtype
     devices: Sequence[jax.Device] | None = None
-    n_points: int | None = None
 
     @property
     def runners(self):
@@ -218,16 +223,13 @@ class Sweep:
 
     def queue_points(self, group_points: int) -> int:
         """Points ``P`` of each device's queue for a group of ``group_points``:
-        ``chunk_size`` (the lanes) times a power of two (at most ``SORT_GROUP_CHUNKS``,
-        so that sweeps of similar sizes share the compiled queue), the same for every
-        group of the sweep when ``n_points`` is known."""
+        ``chunk_size`` (the lanes) times ``SORT_GROUP_CHUNKS`` (a group's chunks per
+        device), or more if a group needs it. ``P`` follows the lanes alone, so that
+        every sweep with the same lanes shares the compiled queue whatever its size (a
+        queue's padding is never solved: its cost is one first step per padded point)."""
         n_devices = self.runners[0].n_devices
-        lanes = self.chunk_size
-        need = math.ceil(math.ceil(group_points / n_devices) / lanes)
-        if self.n_points is not None:
-            whole = math.ceil(math.ceil(self.n_points / n_devices) / lanes)
-            need = max(need, min(SORT_GROUP_CHUNKS, whole))
-        return lanes * min(_power_of_two_at_least(need), max(need, SORT_GROUP_CHUNKS))
+        need = math.ceil(math.ceil(group_points / n_devices) / self.chunk_size)
+        return self.chunk_size * max(need, SORT_GROUP_CHUNKS)
 
 
 def compute_group(sweep: Sweep, points, bounds, report=None, stats=None) -> list[dict]:

@@ -106,13 +106,30 @@ class QueueBatch(eqx.Module):
     steps: int = eqx.field(static=True, default=SEGMENT_STEPS)
 
 
-def _chunk_map(fn, args: tuple, lanes: int):
+def _chunk_map(fn, args: tuple, lanes: int, n_valid=None):
     """``fn(*args)`` vmapped over consecutive chunks of ``lanes`` points of ``args``
     (leading axis ``P``), one chunk at a time (the vmapped computations are those of a
-    chunk of the chunked sweep)."""
+    chunk of the chunked sweep). With ``n_valid`` (a queue's real points come first) a
+    chunk of padding only is not computed: its outputs are zeros."""
     size = jtu.tree_leaves(args)[0].shape[0]
     chunks = jtu.tree_map(lambda a: a.reshape(size // lanes, lanes, *a.shape[1:]), args)
-    out = jax.lax.map(lambda chunk: jax.vmap(fn)(*chunk), chunks)
+    batched = jax.vmap(fn)
+    if n_valid is None:
+        out = jax.lax.map(lambda chunk: batched(*chunk), chunks)
+    else:
+        # Traced once (``fn`` is traced once per program: tests/test_batch.py), here
+        # also for the shapes of the padding's zeros.
+        solved = eqx.filter_closure_convert(batched, *jtu.tree_map(lambda a: a[0], chunks))
+
+        def padding(_):
+            return jtu.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), solved.out_struct)
+
+        def chunk_of(item):
+            first, chunk = item
+            return jax.lax.cond(first < n_valid, lambda c: solved(*c), padding, chunk)
+
+        firsts = jnp.arange(0, size, lanes, dtype=jnp.int32)
+        out = jax.lax.map(chunk_of, (firsts, chunks))
     return jtu.tree_map(lambda a: a.reshape(size, *a.shape[2:]), out)
 
 
@@ -150,14 +167,14 @@ def nominal_queue(batch: QueueBatch, template, protocol, numerics) -> tuple[dict
         q0, args = nominal_start(with_parameters(template, v), protocol, numerics)
         return _fresh(q0, args, numerics, monitor), args
 
-    starts, args = _chunk_map(start, (batch.values,), batch.lanes)
+    starts, args = _chunk_map(start, (batch.values,), batch.lanes, batch.n_valid)
     states, stats = _solve_queue(starts, args, batch, numerics, monitor)
 
     def finish(v, state):
         system = with_parameters(template, v)
         return nominal_outputs(system, protocol, numerics, finish_segments(state))
 
-    out = _chunk_map(finish, (batch.values, states), batch.lanes)
+    out = _chunk_map(finish, (batch.values, states), batch.lanes, batch.n_valid)
     return out, stats
 
 
@@ -171,7 +188,7 @@ def twin_queue(batch: QueueBatch, template, protocol, numerics) -> tuple[dict, d
         def alone(v, nom):
             return twin_outputs(with_parameters(template, v), nom, protocol, numerics, None)
 
-        out = _chunk_map(alone, (values, nominal), batch.lanes)
+        out = _chunk_map(alone, (values, nominal), batch.lanes, batch.n_valid)
         zero = jnp.zeros((), jnp.int32)
         return out, {"lane_steps": zero, "used_steps": zero}
     monitor = DivergenceMonitor()
@@ -180,14 +197,14 @@ def twin_queue(batch: QueueBatch, template, protocol, numerics) -> tuple[dict, d
         pair, args = twin_start(with_parameters(template, v), nom, protocol, numerics)
         return _fresh(pair, args, numerics, monitor), args
 
-    starts, args = _chunk_map(start, (values, nominal), batch.lanes)
+    starts, args = _chunk_map(start, (values, nominal), batch.lanes, batch.n_valid)
     states, stats = _solve_queue(starts, args, batch, numerics, monitor)
 
     def finish(v, nom, state):
         system = with_parameters(template, v)
         return twin_outputs(system, nom, protocol, numerics, finish_segments(state))
 
-    out = _chunk_map(finish, (values, nominal, states), batch.lanes)
+    out = _chunk_map(finish, (values, nominal, states), batch.lanes, batch.n_valid)
     return out, stats
 
 
