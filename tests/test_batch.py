@@ -80,6 +80,25 @@ def test_grids_of_similar_sizes_share_the_compiled_sweep(passes_traced_once):
     assert ss.sweep.chunk_size_for(d, None, 2**30, max_points=2) == 2
 
 
+def test_queue_length_follows_the_lanes_on_cpu_and_the_group_elsewhere(monkeypatch):
+    # CPU devices: lanes x 16 for any group up to 16 chunks per device (one compiled
+    # queue per lane count); an accelerator: the chunks needed, rounded up to a power
+    # of two, so that a queue of a large default chunk stays small.
+    sweep = ss.sweep.Sweep(ss.sweep.CLASSIFY_QUEUED, (), 64, np.dtype("float64"))
+    d = sweep.runners[0].n_devices
+    groups = (10, 100 * d, 1000 * d, 1024 * d)
+    assert [sweep.queue_points(n) for n in groups] == [64 * 16] * 4
+
+    class Accelerator:
+        platform = "gpu"
+
+    class Runner:
+        n_devices, devices = 2, (Accelerator(), Accelerator())
+
+    monkeypatch.setattr(ss.sweep.Sweep, "runners", property(lambda self: (Runner(),)))
+    assert [sweep.queue_points(n) for n in (10, 200, 1000, 2048)] == [64, 128, 512, 1024]
+
+
 def test_float32_agrees_with_float64():
     f64 = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4)
     f32 = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4, dtype="float32")

@@ -38,7 +38,8 @@ class Execution(eqx.Module):
     - ``chunk_size``: points per vmapped batch (the lanes of a queue of solves) and the
       chunks of a store (default: as many as fit ``memory_budget`` per device, at
       most 128 on a CPU, at most an equal share of the points per device rounded up
-      to a power of two, so that grids of similar sizes share their compilation).
+      to a power of two and at least 8 (if the budget allows), so that grids of
+      similar sizes share their compilation).
     - ``memory_budget = 2**30``: bytes per device for the default chunk size.
     - ``process_index``, ``process_count``, ``wait``: split a sweep between processes
       sharing a ``store`` (see :func:`~stickslip_jax.classify_grid`).

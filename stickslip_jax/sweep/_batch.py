@@ -222,14 +222,22 @@ class Sweep:
         return SORT_GROUP_CHUNKS * self.runners[0].n_devices
 
     def queue_points(self, group_points: int) -> int:
-        """Points ``P`` of each device's queue for a group of ``group_points``:
-        ``chunk_size`` (the lanes) times ``SORT_GROUP_CHUNKS`` (a group's chunks per
-        device), or more if a group needs it. ``P`` follows the lanes alone, so that
-        every sweep with the same lanes shares the compiled queue whatever its size (a
-        queue's padding is never solved: its cost is one first step per padded point)."""
-        n_devices = self.runners[0].n_devices
-        need = math.ceil(math.ceil(group_points / n_devices) / self.chunk_size)
-        return self.chunk_size * max(need, SORT_GROUP_CHUNKS)
+        """Points ``P`` of each device's queue for a group of ``group_points``.
+
+        On CPU devices ``chunk_size`` (the lanes) times ``SORT_GROUP_CHUNKS`` (a group's
+        chunks per device), or more if a group needs it: ``P`` follows the lanes alone,
+        so every sweep with the same lanes shares the compiled queue whatever its size
+        (a chunk of the queue's padding only is not computed, see
+        ``_passes._chunk_map``). On accelerators, whose default chunk is as large as
+        the memory budget allows, the chunks a group needs rounded up to a power of two
+        (at most ``SORT_GROUP_CHUNKS``), so that the queue stays within that budget's
+        order of memory.
+        """
+        runner = self.runners[0]
+        need = math.ceil(math.ceil(group_points / runner.n_devices) / self.chunk_size)
+        if all(d.platform == "cpu" for d in runner.devices):
+            return self.chunk_size * max(need, SORT_GROUP_CHUNKS)
+        return self.chunk_size * min(_power_of_two_at_least(need), max(need, SORT_GROUP_CHUNKS))
 
 
 def compute_group(sweep: Sweep, points, bounds, report=None, stats=None) -> list[dict]:
