@@ -156,7 +156,14 @@ def main(argv=None) -> int:
     print(f"sequence total [s]: A {totals['A']}, B {totals['B']}; load {info['load_after']}")
     C.save_json(
         args.json,
-        {"info": info, "checkouts": checkouts, "runs": runs, "agree": agree, "totals": totals},
+        {
+            "info": info,
+            "grids": args.grids,
+            "checkouts": checkouts,
+            "runs": runs,
+            "agree": agree,
+            "totals": totals,
+        },
     )
     return 0
 
