@@ -106,30 +106,26 @@ class QueueBatch(eqx.Module):
     steps: int = eqx.field(static=True, default=SEGMENT_STEPS)
 
 
-def _chunk_map(fn, args: tuple, lanes: int, n_valid=None):
+def _chunk_map(fn, args: tuple, lanes: int, n_valid):
     """``fn(*args)`` vmapped over consecutive chunks of ``lanes`` points of ``args``
     (leading axis ``P``), one chunk at a time (the vmapped computations are those of a
-    chunk of the chunked sweep). With ``n_valid`` (a queue's real points come first) a
-    chunk of padding only is not computed: its outputs are zeros."""
+    chunk of the chunked sweep). The queue's first ``n_valid`` points are real; a chunk
+    of padding only is not computed: its outputs are zeros."""
     size = jtu.tree_leaves(args)[0].shape[0]
     chunks = jtu.tree_map(lambda a: a.reshape(size // lanes, lanes, *a.shape[1:]), args)
-    batched = jax.vmap(fn)
-    if n_valid is None:
-        out = jax.lax.map(lambda chunk: batched(*chunk), chunks)
-    else:
-        # Traced once (``fn`` is traced once per program: tests/test_batch.py), here
-        # also for the shapes of the padding's zeros.
-        solved = eqx.filter_closure_convert(batched, *jtu.tree_map(lambda a: a[0], chunks))
+    # Traced once (``fn`` is traced once per program: tests/test_batch.py), here also
+    # for the shapes of the padding's zeros.
+    solved = eqx.filter_closure_convert(jax.vmap(fn), *jtu.tree_map(lambda a: a[0], chunks))
 
-        def padding(_):
-            return jtu.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), solved.out_struct)
+    def padding(_):
+        return jtu.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), solved.out_struct)
 
-        def chunk_of(item):
-            first, chunk = item
-            return jax.lax.cond(first < n_valid, lambda c: solved(*c), padding, chunk)
+    def chunk_of(item):
+        first, chunk = item
+        return jax.lax.cond(first < n_valid, lambda c: solved(*c), padding, chunk)
 
-        firsts = jnp.arange(0, size, lanes, dtype=jnp.int32)
-        out = jax.lax.map(chunk_of, (firsts, chunks))
+    firsts = jnp.arange(0, size, lanes, dtype=jnp.int32)
+    out = jax.lax.map(chunk_of, (firsts, chunks))
     return jtu.tree_map(lambda a: a.reshape(size, *a.shape[2:]), out)
 
 
