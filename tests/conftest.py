@@ -8,6 +8,35 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
+#: The test files that take a worker longest with an empty compilation cache (about 30
+#: s to 200 s each on the 2-core machine, most of it compiling), longest first: xdist
+#: hands them out first (``--dist loadfile --no-loadscope-reorder``), and the short ones
+#: fill the gaps at the end, so that the two workers finish together.
+LONGEST_FILES = (
+    "test_systems.py",
+    "test_chaos.py",
+    "test_gradients.py",
+    "test_batch.py",
+    "test_api.py",
+    "test_maxima.py",
+    "test_notebooks.py",
+    "test_setup.py",
+    "test_paths.py",
+    "test_store.py",
+    "test_models.py",
+    "test_sharding.py",
+    "test_zarr_store.py",
+    "test_cluster.py",
+    "test_queue.py",
+)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_collection_modifyitems(items):
+    """The longest files first; the order within a file (pytest-randomly's) is kept."""
+    rank = {name: i for i, name in enumerate(LONGEST_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
 
 @pytest.fixture(scope="session")
 def paper_points():

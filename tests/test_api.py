@@ -13,14 +13,10 @@ import xarray as xr
 
 import stickslip_jax as ss
 
-CHUNK = 4  # one compiled chunk shape shared by the tests
-
 
 @pytest.fixture(scope="module")
 def small():
-    return ss.classify_grid(
-        v0=np.array([1.0, 2.5]), T01=np.array([0.5, 30.0]), T02=19.62, chunk_size=CHUNK
-    )
+    return ss.classify_grid(v0=np.array([1.0, 2.5]), T01=np.array([0.5, 30.0]), T02=19.62)
 
 
 PER_OSC = (
@@ -114,13 +110,11 @@ def test_indicator_consistency(small):
 
 
 def test_scalar_point_and_default_order():
-    ds = ss.classify_grid(v0=2.5, T01=30.0, T02=np.array([19.62]), chunk_size=CHUNK)
+    ds = ss.classify_grid(v0=2.5, T01=30.0, T02=np.array([19.62]))
     assert dict(ds.sizes) == {"T02": 1, "oscillator": 2}
     assert float(ds.v0) == 2.5
     # Order of swept dims is the canonical parameter order, whatever the call order.
-    ds2 = ss.classify_grid(
-        T02=np.array([19.62]), T01=np.array([30.0]), v0=np.array([2.5]), chunk_size=CHUNK
-    )
+    ds2 = ss.classify_grid(T02=np.array([19.62]), T01=np.array([30.0]), v0=np.array([2.5]))
     assert ds2.amplitude.dims == ("v0", "T01", "T02", "oscillator")
     np.testing.assert_allclose(
         ds2.amplitude.values.reshape(2), ds.amplitude.values.reshape(2), rtol=1e-12
@@ -128,7 +122,7 @@ def test_scalar_point_and_default_order():
 
 
 def test_other_parameter_as_dimension():
-    ds = ss.classify_grid(v0=2.5, T01=30.0, T02=19.62, k2=np.array([7.85, 9.0]), chunk_size=CHUNK)
+    ds = ss.classify_grid(v0=2.5, T01=30.0, T02=19.62, k2=np.array([7.85, 9.0]))
     assert ds.amplitude.dims == ("k2", "oscillator")
     assert ds.k2.attrs["units"] == "N m-1"
 
@@ -155,9 +149,7 @@ def test_simulate_contract():
 def test_main_job_small(tmp_path, capsys):
     from stickslip_jax.__main__ import main
 
-    code = main(
-        ["--v0", "1.0,2.5", "--T0", "0.5,30", "--output", str(tmp_path), "--chunk-size", str(CHUNK)]
-    )
+    code = main(["--v0", "1.0,2.5", "--T0", "0.5,30", "--output", str(tmp_path)])
     assert code == 0
     out = capsys.readouterr().out
     assert "points: 4 (4 ok)" in out
@@ -178,8 +170,6 @@ def test_main_job_small(tmp_path, capsys):
             str(tmp_path),
             "--no-plot",
             "--no-progress",
-            "--chunk-size",
-            str(CHUNK),
         ]
     )
     assert code == 0
@@ -250,8 +240,8 @@ def test_option_objects_and_keywords():
     from stickslip_jax import models
 
     proto = ss.Protocol(t_end=20.0, t_transient=10.0)
-    a = ss.classify_grid(v0=np.array([1.0, 2.5]), protocol=proto, chunk_size=CHUNK)
-    b = ss.classify_grid(v0=np.array([1.0, 2.5]), t_end=20.0, t_transient=10.0, chunk_size=CHUNK)
+    a = ss.classify_grid(v0=np.array([1.0, 2.5]), protocol=proto)
+    b = ss.classify_grid(v0=np.array([1.0, 2.5]), t_end=20.0, t_transient=10.0)
     for name in a.data_vars:
         np.testing.assert_array_equal(a[name].values, b[name].values)
     with pytest.raises(ValueError, match="either"):

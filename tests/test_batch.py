@@ -14,19 +14,19 @@ INTS = ("chaotic", "stick_count", "stick_class", "brief_stick", "hyperchaotic", 
 
 
 def test_batched_equals_one_by_one():
-    # Bit for bit: a point's result does not depend on its batch (4 lanes against 1;
-    # an even and an odd lane count compile to different vector code on the CPU).
-    grid = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4)
+    # Bit for bit: a point's result does not depend on its batch (the default 8 lanes
+    # against 3; an even and an odd lane count compile to different vector code on the CPU).
+    grid = ss.classify_grid(v0=V0, T01=T01, T02=19.62)
     for v0 in V0:
         for t01 in T01:
-            one = ss.classify_grid(v0=v0, T01=t01, T02=19.62, chunk_size=4)
+            one = ss.classify_grid(v0=v0, T01=t01, T02=19.62, chunk_size=3)
             point = grid.sel(v0=v0, T01=t01)
             for name in FLOATS + INTS + ("n_steps",):
                 np.testing.assert_array_equal(one[name].values, point[name].values)
 
 
 def test_chunking_does_not_change_results():
-    a = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4)
+    a = ss.classify_grid(v0=V0, T01=T01, T02=19.62)  # the default chunk, 8
     b = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=3)  # padded last chunk
     for name in FLOATS + INTS + ("n_steps",):
         np.testing.assert_array_equal(a[name].values, b[name].values)
@@ -100,8 +100,8 @@ def test_queue_length_follows_the_lanes_on_cpu_and_the_group_elsewhere(monkeypat
 
 
 def test_float32_agrees_with_float64():
-    f64 = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4)
-    f32 = ss.classify_grid(v0=V0, T01=T01, T02=19.62, chunk_size=4, dtype="float32")
+    f64 = ss.classify_grid(v0=V0, T01=T01, T02=19.62)
+    f32 = ss.classify_grid(v0=V0, T01=T01, T02=19.62, dtype="float32")
     assert f32.amplitude.dtype == np.float32
     assert (f32.status == 0).all()
     regular = (f64.chaotic == 0).all("oscillator")
@@ -119,8 +119,8 @@ def test_failed_point_does_not_stop_the_sweep():
     # The frictionless point (T01 = T02 = 0) is linear and needs few steps; the others
     # stick and slip and need thousands: a small step budget fails only those.
     grid = {"v0": 2.5, "T01": np.array([0.0, 30.0]), "T02": np.array([0.0, 19.62])}
-    full = ss.classify_grid(**grid, chunk_size=4)
-    ds = ss.classify_grid(**grid, chunk_size=4, max_steps=2000)
+    full = ss.classify_grid(**grid)
+    ds = ss.classify_grid(**grid, max_steps=2000)
     failed = ds.status == 1
     ok = ds.status == 0
     assert bool(ok.sel(T01=0.0, T02=0.0))
@@ -134,18 +134,20 @@ def test_failed_point_does_not_stop_the_sweep():
 
 
 def test_escape_is_reported():
-    ds = ss.classify_grid(v0=V0, T01=30.0, T02=19.62, chunk_size=4, escape_radius=3.0)
+    ds = ss.classify_grid(v0=V0, T01=30.0, T02=19.62, escape_radius=3.0)
     assert set(np.unique(ds.status.values)) <= {0, 3}
     assert (ds.status == 3).any()
 
 
-@pytest.mark.parametrize("solver_name", ["Dopri5", "Dopri8"])
+@pytest.mark.parametrize(
+    "solver_name", ["Dopri5", pytest.param("Dopri8", marks=pytest.mark.slow)]
+)  # each solver compiles its own sweep
 def test_other_solvers_agree(solver_name):
     import diffrax
 
     solver = getattr(diffrax, solver_name)()
-    ref = ss.classify_grid(v0=2.5, T01=np.array([0.5, 30.0]), T02=19.62, chunk_size=4)
-    ds = ss.classify_grid(v0=2.5, T01=np.array([0.5, 30.0]), T02=19.62, chunk_size=4, solver=solver)
+    ref = ss.classify_grid(v0=2.5, T01=np.array([0.5, 30.0]), T02=19.62)
+    ds = ss.classify_grid(v0=2.5, T01=np.array([0.5, 30.0]), T02=19.62, solver=solver)
     assert ds.attrs["solver"] == solver_name
     np.testing.assert_array_equal(ds.chaotic.values, ref.chaotic.values)
     # Default tolerances give amplitudes within ~2e-4 of the exact solution (README).

@@ -483,9 +483,9 @@ def test_long_phase_shift_points(point, shift):
     assert exact_o < 0.05
     assert abs(exact_tau - shift) < 0.02 and abs(exact_tau) > 6.0
     v0, t01, t02 = point
-    ds = ss.classify_grid(
-        v0=np.array([v0]), T01=t01, T02=t02, indicators=("twin", "orbit"), chunk_size=1
-    ).isel(v0=0)
+    ds = ss.classify_grid(v0=np.array([v0]), T01=t01, T02=t02, indicators=("twin", "orbit")).isel(
+        v0=0
+    )
     assert ds.chaotic.values.all()
     assert not ds.orbit_chaotic.values.any()
     assert (ds.orbit_divergence.values < exact_o + 0.03).all()

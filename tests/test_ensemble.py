@@ -29,7 +29,7 @@ VARIABLES = ("chaos_probability", "chaos_probability_error", "divergence_median"
 
 def _classify(system=None, **kw):
     args = () if system is None else (system,)
-    return ss.classify_grid(*args, indicators=("twin", ENSEMBLE), chunk_size=4, **kw)
+    return ss.classify_grid(*args, indicators=("twin", ENSEMBLE), **kw)
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +140,7 @@ def test_borderline_point_agrees_with_the_exact_ensemble():
     # The thresholds are traced options: other values, other verdicts, same probabilities.
     strict = ss.EnsembleTest(n_twins=8, p_regular=0.0, p_chaotic=0.5)
     ds2 = ss.classify_grid(
-        v0=np.array([v0]), T01=np.array([t01]), T02=t02, indicators=("twin", strict), chunk_size=4
+        v0=np.array([v0]), T01=np.array([t01]), T02=t02, indicators=("twin", strict)
     )
     np.testing.assert_array_equal(ds2.chaos_probability, ds.chaos_probability)
     want = np.where(p <= 0.0, 0, np.where(p >= 0.5, 2, 1))

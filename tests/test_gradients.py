@@ -339,3 +339,20 @@ def test_invalid_vector_parameter():
         ss.amplitudes(np.array([1.0, 2.0]), 30.0, 19.62)
     with pytest.raises(ValueError, match="wrt"):
         ss.sensitivity_map(v0=np.array([1.0]), wrt=("x1",))
+
+
+def test_amplitudes_trace_once_across_values(monkeypatch):
+    """``amplitudes`` called eagerly (as under a plain ``jax.grad``) is one compiled
+    program: other parameter values, by argument or in the system, trace nothing new."""
+    import stickslip_jax.api._amplitudes as module
+    from stickslip_jax import models
+
+    counted = eqx.debug.assert_max_traces(module.amplitudes_and_status, max_traces=1)
+    monkeypatch.setattr(module, "amplitudes_and_status", counted)
+    short = {"t_end": 3.0, "t_transient": 1.0, "y0": (0.0, 0.25)}
+    with jax.enable_x64(True):
+        for m, v0 in ((1.25, 0.3), (1.75, 0.4)):
+            system = models.SingleMassBelt(m=m, friction=models.Coulomb(static=1.0, kinetic=0.4))
+            value = ss.amplitudes(v0, system=system, **short)
+            grad = jax.grad(lambda v, s=system: ss.amplitudes(v, system=s, **short)[0])(v0)
+            assert np.isfinite(float(value[0])) and np.isfinite(float(grad))

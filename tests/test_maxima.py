@@ -126,7 +126,7 @@ OPTIONS = ("y0", "t_end", "t_transient", "rtol", "atol")
 def _point(system=None, **values):
     kw = {k: np.array([v]) for k, v in values.items() if k not in OPTIONS}
     kw.update({k: v for k, v in values.items() if k in OPTIONS})
-    ds = ss.classify_grid(system, chunk_size=1, indicators=MAXIMA, **kw)
+    ds = ss.classify_grid(system, indicators=MAXIMA, **kw)
     return ds.squeeze([d for d in ds.dims if d not in ("oscillator", "maximum")])
 
 

@@ -193,16 +193,13 @@ def test_users_law_and_system():
     system = _Pendulums(count=2)
     assert list(system.parameters()) == ["v0", "k", "mu"]
     # A user's law in a built-in system equals Coulomb with equal static and kinetic.
-    ds = ss.classify_grid(
-        models.SingleMassBelt(friction=_Linear(mu=1.0)), v0=np.array([0.2, 0.4]), chunk_size=2
-    )
+    ds = ss.classify_grid(models.SingleMassBelt(friction=_Linear(mu=1.0)), v0=np.array([0.2, 0.4]))
     ref = ss.classify_grid(
         models.SingleMassBelt(friction=models.Coulomb(static=1.0, kinetic=1.0)),
         v0=np.array([0.2, 0.4]),
-        chunk_size=2,
     )
     np.testing.assert_array_equal(ds.amplitude.values, ref.amplitude.values)
-    own = ss.classify_grid(system, mu=np.array([0.5, 1.0]), chunk_size=2)
+    own = ss.classify_grid(system, mu=np.array([0.5, 1.0]))
     assert own.sizes == {"mu": 2, "oscillator": 2}
     # Identical masses from identical states: both oscillators the same.
     np.testing.assert_array_equal(own.amplitude.values[:, 0], own.amplitude.values[:, 1])
@@ -238,7 +235,7 @@ def test_frictionless_amplitudes_match_modal_solution():
     coef = np.linalg.solve(vec, y0)
     ys = np.real((vec[None, :, :] * (coef * np.exp(np.outer(ts, lam)))[:, None, :]).sum(-1))
     amp = 0.5 * (ys[:, 0::2].max(0) - ys[:, 0::2].min(0))
-    ds = ss.classify_grid(v0=1.0, T01=0.0, T02=np.array([0.0]), chunk_size=4)
+    ds = ss.classify_grid(v0=1.0, T01=0.0, T02=np.array([0.0]))
     np.testing.assert_allclose(ds.amplitude.values.ravel(), amp, rtol=1e-6)
     assert (ds.stick_count == 0).all()
     assert (ds.stick_class == 0).all()

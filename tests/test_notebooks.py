@@ -1,4 +1,5 @@
-"""Every notebook in ``notebooks/`` runs top to bottom (at its reduced ``QUICK`` size).
+"""Every notebook in ``notebooks/`` runs top to bottom (at its reduced ``QUICK`` size);
+three of them in the slow suite only (``SLOW_NOTEBOOKS``).
 
 Each notebook reads ``STICKSLIP_NOTEBOOK_QUICK=1`` from the environment, which the kernel
 inherits from this process, and then runs a coarse grid. A cell that raises fails the test
@@ -41,7 +42,19 @@ def test_notebooks_found():
     assert NOTEBOOKS, f"no notebooks in {NOTEBOOK_DIR}"
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+#: Notebooks run by the slow suite only (``-m slow``): about 30-45 s each with an empty
+#: compilation cache, nearly all of it compiling; what they call is tested on its own
+#: (the sections: ``test_baseline.py``; gradients: ``test_gradients.py``; the maxima and
+#: orbit diagrams: ``test_maxima.py``, ``test_plotting_orbit.py``). The quick start and
+#: a user's own system run in the default suite.
+SLOW_NOTEBOOKS = {"02_paper_reproduction.ipynb", "03_gradients.ipynb", "05_orbit_diagrams.ipynb"}
+
+
+@pytest.mark.parametrize(
+    "path",
+    [pytest.param(p, marks=pytest.mark.slow) if p.name in SLOW_NOTEBOOKS else p for p in NOTEBOOKS],
+    ids=[p.name for p in NOTEBOOKS],
+)
 def test_notebook_runs(path: Path, monkeypatch: pytest.MonkeyPatch):
     monkeypatch.setenv("STICKSLIP_NOTEBOOK_QUICK", "1")
     size = path.stat().st_size

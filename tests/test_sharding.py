@@ -18,14 +18,15 @@ from stickslip_jax.sweep import batch_runner, chunk_size_for, nominal_batch, sha
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# 8 points; chunks of 3 (the last one 2, padded to 3), shared between the devices.
+# 8 points in the default chunks (8 lanes: 4 points per device on two devices, 8 on
+# one); the slow part's chunk loop in chunks of 3 (the last one 2, padded to 3), shared
+# between the devices.
 KW = {
     "v0": [1.0, 2.5, 3.0, 3.5],
     "T01": [10.0, 30.0],
     "T02": 19.62,
     "t_end": 20.0,
     "t_transient": 10.0,
-    "chunk_size": 3,
     # The twin ensemble (``ss.EnsembleTest(n_twins=...)``, see ``_ensemble``): its
     # directions come from its seed alone, the same on any device.
     "n_twins": 4,
@@ -104,7 +105,7 @@ SCRIPT = textwrap.dedent(
             # With the maxima (a monitor in the nominal pass, a trailing buffer dimension).
             numerics = resolve_numerics(Numerics(), resolve_indicators(
                 ("twin", "maxima"), t_transient=kw["t_transient"], t_end=kw["t_end"], dtype=dt))
-            size = chunk_size_for(grid.size, kw["chunk_size"], 2**30)
+            size = chunk_size_for(grid.size, 3, 2**30)
             context = (template_of(system), protocol, numerics)
             one, *others = [
                 run_chunks(Sweep(sweep, context, size, dt, d), grid.points)
@@ -117,14 +118,15 @@ SCRIPT = textwrap.dedent(
                 assert one[name].dtype == other[name].dtype, name
                 assert np.array_equal(one[name], other[name], equal_nan=True), name
 
-    # classify_grid (the queue of solves; the twin test, its ensemble and the maxima)
-    # and simulate on both devices and on one: bitwise the same.
-    kw["indicators"] = (*kw["indicators"], "maxima")
+    # classify_grid (the queue of solves; the twin test and its ensemble; with the
+    # maxima in the slow part) and simulate on both devices and on one: bitwise the same.
+    if full:
+        kw["indicators"] = (*kw["indicators"], "maxima")
     ds, tr = ss.classify_grid(**kw), ss.simulate(**sim)
     with jax.default_device(devices[0]):
         assert batch_runner(nominal_batch).n_devices == 1
         ds_one, tr_one = ss.classify_grid(**kw), ss.simulate(**sim)
-    assert (ds.status == 0).all() and (ds.n_maxima > 0).all()
+    assert (ds.status == 0).all() and (not full or (ds.n_maxima > 0).all())
     assert set(ds.data_vars) == set(ds_one.data_vars)
     for name in ds.data_vars:
         assert ds[name].dtype == ds_one[name].dtype, name
@@ -163,9 +165,8 @@ def test_two_devices_give_the_results_of_one(tmp_path, part):
     )
     assert proc.returncode == 0, proc.stderr
     got = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert got["points"] == 8 and {"maxima", "chaos_probability", "divergence"} <= set(
-        got["variables"]
-    )
+    assert got["points"] == 8 and {"chaos_probability", "divergence"} <= set(got["variables"])
+    assert ("maxima" in got["variables"]) == (part == "full")
     # This process on one of its devices: the default chunk is the grid's share.
     with jax.default_device(jax.devices()[0]):
         assert batch_runner(nominal_batch).n_devices == 1

@@ -96,7 +96,9 @@ def test_chain_of_two_is_the_paper_system(paper_points):
             np.testing.assert_array_equal(a.stick_class.values, b.stick_class.values)
 
 
-@pytest.mark.parametrize("n", [3, 5])
+@pytest.mark.parametrize(
+    "n", [3, pytest.param(5, marks=pytest.mark.slow)]
+)  # 5: its own compilation
 def test_chains_against_the_exact_solution(n):
     """Regular points: amplitudes, stick times, counts and classes; chaotic points: the
     twin test's flags, all against the exact event-driven solution."""

@@ -41,9 +41,7 @@ def exact():
 
 def _ours(point, **kwargs):
     v0, t01, t02 = point
-    ds = ss.classify_grid(
-        v0=np.array([v0]), T01=np.array([t01]), T02=np.array([t02]), chunk_size=1, **kwargs
-    )
+    ds = ss.classify_grid(v0=np.array([v0]), T01=np.array([t01]), T02=np.array([t02]), **kwargs)
     return ds.squeeze(("v0", "T01", "T02"))
 
 

@@ -95,6 +95,7 @@ it integrates the state backwards in time, where the layer's contraction at
 from __future__ import annotations
 
 import diffrax
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
@@ -169,6 +170,14 @@ def amplitudes_and_status(
     amp = jnp.stack(amps)
     status = status_of(sol.result, ys)
     return jnp.where(status == 0, amp, jnp.nan), status
+
+
+@eqx.filter_jit
+def _checked_amplitudes(system, y0, cfg, throw):
+    """:func:`amplitudes`' traced part, compiled as one program (called eagerly, as
+    under a plain ``jax.grad``, each of its operations would compile on its own)."""
+    full = traced_checks(system, parameter_values(system), y0.dtype)
+    return amplitudes_and_status(with_parameters(system, full), y0, cfg, throw=throw)[0]
 
 
 def amplitudes(
@@ -270,7 +279,7 @@ def amplitudes(
     if is_concrete(y0) and np.shape(y0) != (2 * system.n,):
         raise ValueError(f"`y0` must have shape ({2 * system.n},), got shape {np.shape(y0)}.")
     y0_arr = jnp.asarray(y0, dtype=dtype)
-    current = parameter_values(system)
-    full = traced_checks(system, {**current, **bound}, dtype)
-    amp, _ = amplitudes_and_status(with_parameters(system, full), y0_arr, cfg, throw=throw)
-    return amp
+    # Every parameter as an array, so that other values compile nothing.
+    values = {**parameter_values(system), **bound}
+    arrays = {name: jnp.asarray(value, dtype) for name, value in values.items()}
+    return _checked_amplitudes(with_parameters(system, arrays), y0_arr, cfg, throw)
