@@ -65,11 +65,12 @@ def test_grids_of_similar_sizes_share_the_compiled_sweep(passes_traced_once):
     # and at least MIN_CHUNK_POINTS (8), so a single point and grids whose shares are 3
     # and 8 points trace (and compile) each pass at most once; without the rounding or
     # the minimum each would compile its own programs. A queue's length follows its
-    # lanes alone, so 3 chunks of 8 per device (24 points) use the same programs.
+    # lanes alone, so 3 chunks of 8 per device (24 points) use the same programs; an
+    # explicit chunk of 8 is 8 lanes for a grid of 2 points too.
     d = len(jax.local_devices())
     kw = {"T01": 30.0, "T02": 19.62, "t_end": 20.0, "t_transient": 10.0}
     assert ss.sweep.MIN_CHUNK_POINTS == 8
-    for n, chunk in ((1, None), (3 * d, None), (8 * d, None), (24 * d, 8)):
+    for n, chunk in ((1, None), (3 * d, None), (2, 8), (8 * d, None), (24 * d, 8)):
         ds = ss.classify_grid(v0=np.linspace(0.5, 3.0, n), **kw, chunk_size=chunk)
         assert ds.attrs["chunk_size"] == 8
         assert (ds.status.values == 0).all()
@@ -78,6 +79,9 @@ def test_grids_of_similar_sizes_share_the_compiled_sweep(passes_traced_once):
     # The memory budget and the cap still win over the minimum.
     assert ss.sweep.chunk_size_for(d, None, 3 * ss.sweep.BYTES_PER_POINT) == 3
     assert ss.sweep.chunk_size_for(d, None, 2**30, max_points=2) == 2
+    # An explicit chunk: at most the points of the grid or MIN_CHUNK_POINTS.
+    assert [ss.sweep.chunk_size_for(n, 4, 1.0) for n in (1, 3, 10)] == [4, 4, 4]
+    assert [ss.sweep.chunk_size_for(n, 64, 1.0) for n in (2, 20, 100)] == [8, 20, 64]
 
 
 def test_queue_length_follows_the_lanes_on_cpu_and_the_group_elsewhere(monkeypatch):

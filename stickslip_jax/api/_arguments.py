@@ -39,7 +39,10 @@ class Execution(eqx.Module):
       chunks of a store (default: as many as fit ``memory_budget`` per device, at
       most 128 on a CPU, at most an equal share of the points per device rounded up
       to a power of two and at least 8 (if the budget allows), so that grids of
-      similar sizes share their compilation).
+      similar sizes share their compilation). A given ``chunk_size`` is capped at the
+      grid's number of points, or at 8 for a grid of fewer points: a grid of 2 points
+      in chunks of 4 runs 4 lanes, and shares the compiled programs of larger grids in
+      chunks of 4.
     - ``memory_budget = 2**30``: bytes per device for the default chunk size.
     - ``process_index``, ``process_count``, ``wait``: split a sweep between processes
       sharing a ``store`` (see :func:`~stickslip_jax.classify_grid`).

@@ -96,7 +96,9 @@ def chunk_size_for(
     bytes_per_point: int = BYTES_PER_POINT,
     max_points: int | None = None,
 ) -> int:
-    """Points per chunk: ``chunk_size`` when given, else what fits ``memory_budget``
+    """Points per chunk: ``chunk_size`` when given (at most the grid's points or
+    :data:`MIN_CHUNK_POINTS`, whichever is more, so that grids of up to that many points
+    share one compiled shape, as with the default), else what fits ``memory_budget``
     (bytes per device: each device computes one chunk at a time).
 
     ``max_points`` caps the default (``None``: :func:`default_max_chunk_points`), and so
@@ -120,7 +122,7 @@ def chunk_size_for(
             and chunk_size > 0
         ):
             raise ValueError(f"`chunk_size` must be a positive integer, got {chunk_size!r}.")
-        return int(min(chunk_size, n_points))
+        return int(min(chunk_size, max(n_points, MIN_CHUNK_POINTS)))
     if not (math.isfinite(memory_budget) and memory_budget > 0):
         raise ValueError(
             f"`memory_budget` must be a positive number of bytes, got {memory_budget!r}."
