@@ -11,21 +11,28 @@ same steps and gives the same result, bit for bit, as the solve in one piece
 (``tests/test_queue.py``). A batch whose lanes finish at different times can then give a
 finished lane the next solve of a queue (:func:`~stickslip_jax.numerics.queued_solves`)
 instead of letting it wait for the slowest.
+
+A segment is its own ``lax.while_loop`` around the projected solver's ``step`` and the
+controller's ``adapt_step_size``, the step of ``diffrax._integrate.loop`` for a solve
+that saves only its end (the same operations in the same order), not one
+``diffeqsolve`` per segment: diffrax's set-up, its saving and its checks around every
+segment were most of the sweep's compiled program (benchmarks/RESULTS.md, section AA).
 """
 
 from __future__ import annotations
 
 import math
-from typing import ClassVar
 
 import diffrax
 import equinox as eqx
+import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
 import jax.tree_util as jtu
+from diffrax._term import WrapTerm
 from jaxtyping import Array, ArrayLike, Float, PyTree
 
-from ._controller import AbstractWrappingController, window_controller
+from ._controller import window_controller
 from ._field import Args, project_initial, vector_field
 from ._solver import AbstractMonitor, ProjectedSolver, SolveOutput, _q_norm, status_of
 
@@ -41,71 +48,24 @@ __all__ = [
 RUNNING, DONE, FAILED = 0, 1, 2
 
 
-class _ResumingController(AbstractWrappingController):
-    """A step-size controller that starts a fresh solve or resumes a paused one.
+def _okay(result: diffrax.RESULTS) -> Array:
+    """diffrax's ``is_okay``: successful, or stopped by an event."""
+    return (result == diffrax.RESULTS.successful) | (result == diffrax.RESULTS.event_occurred)
 
-    diffrax does not return the end ``tnext`` of the step it would take next, and
-    resuming from ``t0 + dt0`` would not give the same float; so this wrapper applies
-    diffrax's own clipping to the end of the solve after each step (idempotent, so
-    diffrax's second application changes nothing) and keeps the result in its state.
-    ``init`` gives the wrapped controller's first step where ``fresh``, else the paused
-    solve's ``tnext`` and ``state``.
-    """
 
-    controller: diffrax.AbstractAdaptiveStepSizeController
-    t_end: Array
-    t_floor: Array
-    fresh: Array
+class _Loop(eqx.Module):
+    """The carry of a segment's step loop (what ``diffrax._integrate.loop`` carries
+    for a solve that saves only its end)."""
+
+    t: Array
     tnext: Array
-    state: PyTree[Array]
-
-    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
-        tnext, state = self.controller.init(terms, t0, t1, y0, dt0, args, func, error_order)
-        started = (state, jnp.minimum(tnext, t1))
-        tnext = jnp.where(self.fresh, tnext, self.tnext)
-        return tnext, _where(self.fresh, started, self.state)
-
-    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, state):
-        inner, _ = state
-        keep, tprev, tnext, made_jump, inner, result = self.controller.adapt_step_size(
-            t0, t1, y0, y1_candidate, args, y_error, error_order, inner
-        )
-        # diffrax's bookkeeping after the controller (``_integrate._clip_to_end``).
-        t_end = self.t_end
-        tprev = jnp.minimum(tprev, t_end)
-        clipped = jnp.where(keep, t_end, tprev + 0.5 * (t_end - tprev))
-        tnext = jnp.where(tnext > self.t_floor, clipped, tnext)
-        return keep, tprev, tnext, made_jump, (inner, tnext), result
-
-
-class _ResumingSolver(diffrax.AbstractAdaptiveSolver):
-    """A :class:`ProjectedSolver` whose ``init`` gives a paused solve's ``state``
-    unless ``fresh``; everything else is the projected solver's."""
-
-    projected: ProjectedSolver
-    fresh: Array
-    state: PyTree[Array]
-
-    term_structure: ClassVar = diffrax.AbstractTerm
-
-    @property
-    def interpolation_cls(self):  # pyright: ignore
-        return self.projected.interpolation_cls
-
-    def order(self, terms):
-        return self.projected.order(terms)
-
-    def error_order(self, terms):
-        return self.projected.error_order(terms)
-
-    def init(self, terms, t0, t1, y0, args):
-        return _where(self.fresh, self.projected.init(terms, t0, t1, y0, args), self.state)
-
-    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-        return self.projected.step(terms, t0, t1, y0, args, solver_state, made_jump)
-
-    def func(self, terms, t0, y0, args):
-        return self.projected.func(terms, t0, y0, args)
+    y: dict
+    solver_state: PyTree[Array]
+    controller_state: PyTree[Array]
+    made_jump: Array
+    result: diffrax.RESULTS
+    steps: Array
+    accepted: Array
 
 
 def _clip_floor(t_end: Array) -> Array:
@@ -184,7 +144,7 @@ def fresh_segments(
 
     def shapes():
         ctrl = inner.init(terms, t0, t_end, y0, None, args, projected.func, 1)[1]
-        return projected.init(terms, t0, t_end, y0, args), (ctrl, t0)
+        return projected.init(terms, t0, t_end, y0, args), ctrl
 
     solver_state, controller_state = jtu.tree_map(
         lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(shapes)
@@ -223,45 +183,105 @@ def continue_segments(
     if max_steps % steps:
         raise ValueError(f"`steps` ({steps}) must divide `max_steps` ({max_steps}).")
     dtype = state.t.dtype
-    running = state.code == RUNNING
+    # The term as ``diffeqsolve`` wraps it for a forward solve (so, as there, the PID
+    # controller's first step is its fallback of 0.01, not its estimate for an ODETerm).
+    terms = WrapTerm(diffrax.ODETerm(vector_field), 1)
+    projected = ProjectedSolver(solver, monitor)
+    controller = _inner_controller(args, rtol, atol, dtype)
+    error_order = projected.error_order(terms)
     t_end = jnp.asarray(args.t_end, dtype)
-    # A finished solve starts at its end: diffrax takes no step there.
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field),
-        _ResumingSolver(ProjectedSolver(solver, monitor), state.fresh, state.solver_state),
-        t0=jnp.where(running, state.t, t_end),
-        t1=t_end,
-        dt0=None,
-        y0=state.y,
-        args=args,
-        saveat=diffrax.SaveAt(t1=True, solver_state=True, controller_state=True),
-        stepsize_controller=_ResumingController(
-            _inner_controller(args, rtol, atol, dtype),
-            t_end,
-            _clip_floor(t_end),
+    floor = _clip_floor(t_end)
+
+    # The first segment starts the solver and the controller as ``diffeqsolve`` does
+    # (its initial step); a lane's start is computed only in the segments where some
+    # lane is fresh.
+    def started():
+        tnext, ctrl = controller.init(
+            terms, state.t, t_end, state.y, None, args, projected.func, error_order
+        )
+        tnext = jnp.minimum(tnext, t_end)
+        solver_state = projected.init(terms, state.t, tnext, state.y, args)
+        return _where(
             state.fresh,
-            state.tnext,
-            state.controller_state,
-        ),
-        max_steps=steps,
-        throw=False,
-    )
-    ok = sol.result == diffrax.RESULTS.successful
-    paused = sol.result == diffrax.RESULTS.max_steps_reached
-    total = state.steps + sol.stats["num_steps"]
-    exhausted = paused & (total >= max_steps)
-    code = jnp.where(ok, DONE, jnp.where(paused & ~exhausted, RUNNING, FAILED))
-    _, tnext = sol.controller_state
-    new = SegmentState(
-        t=sol.ts[-1],
+            (tnext, solver_state, ctrl),
+            (state.tnext, state.solver_state, state.controller_state),
+        )
+
+    def resumed():
+        return state.tnext, state.solver_state, state.controller_state
+
+    tnext, solver_state, ctrl = jax.lax.cond(eqxi.unvmap_any(state.fresh), started, resumed)
+    running = state.code == RUNNING
+    loop = _Loop(
+        # A finished solve starts at its end, where it takes no step.
+        t=jnp.where(running, state.t, t_end),
         tnext=tnext,
-        y=jtu.tree_map(lambda a: a[-1], sol.ys),
-        solver_state=sol.solver_state,
-        controller_state=sol.controller_state,
+        y=state.y,
+        solver_state=solver_state,
+        controller_state=ctrl,
+        made_jump=jnp.asarray(False),
+        result=diffrax.RESULTS.successful,
+        steps=jnp.zeros((), jnp.int32),
+        accepted=jnp.zeros((), jnp.int32),
+    )
+
+    def going(loop: _Loop) -> Array:
+        return (loop.t < t_end) & (loop.result == diffrax.RESULTS.successful)
+
+    def cond(loop: _Loop) -> Array:
+        return going(loop) & (loop.steps < steps)
+
+    def body(loop: _Loop) -> _Loop:
+        # ``diffrax._integrate.loop``'s step, without what it saves.
+        y1, y_error, _, solver_state, solver_result = projected.step(
+            terms, loop.t, loop.tnext, loop.y, args, loop.solver_state, loop.made_jump
+        )
+        y_error = jtu.tree_map(lambda e: jnp.where(jnp.isnan(e), jnp.inf, e), y_error)
+        keep, tprev, tnext, made_jump, ctrl, controller_result = controller.adapt_step_size(
+            loop.t,
+            loop.tnext,
+            loop.y,
+            y1,
+            args,
+            y_error,
+            error_order,
+            loop.controller_state,
+        )
+        tprev = jnp.minimum(tprev, t_end)
+        clipped = jnp.where(keep, t_end, tprev + 0.5 * (t_end - tprev))
+        tnext = jnp.where(tnext > floor, clipped, tnext)
+        solver_result = diffrax.RESULTS.where(keep, solver_result, diffrax.RESULTS.successful)
+        result = diffrax.RESULTS.where(_okay(loop.result), solver_result, loop.result)
+        result = diffrax.RESULTS.where(_okay(result), controller_result, result)
+        return _Loop(
+            t=tprev,
+            tnext=tnext,
+            y=_where(keep, y1, loop.y),
+            solver_state=_where(keep, solver_state, loop.solver_state),
+            controller_state=ctrl,
+            made_jump=jnp.where(keep, made_jump, loop.made_jump),
+            result=result,
+            steps=loop.steps + 1,
+            accepted=loop.accepted + jnp.where(keep, 1, 0).astype(jnp.int32),
+        )
+
+    loop = jax.lax.while_loop(cond, body, loop)
+    paused = going(loop)
+    total = state.steps + loop.steps
+    exhausted = paused & (total >= max_steps)
+    ok = loop.result == diffrax.RESULTS.successful
+    code = jnp.where(paused & ~exhausted, RUNNING, jnp.where(ok & ~paused, DONE, FAILED))
+    result = diffrax.RESULTS.where(exhausted, diffrax.RESULTS.max_steps_reached, loop.result)
+    new = SegmentState(
+        t=loop.t,
+        tnext=loop.tnext,
+        y=loop.y,
+        solver_state=loop.solver_state,
+        controller_state=loop.controller_state,
         steps=total,
-        accepted=state.accepted + sol.stats["num_accepted_steps"],
+        accepted=state.accepted + loop.accepted,
         code=code.astype(jnp.int8),
-        result=diffrax.RESULTS.where(paused & ~exhausted, diffrax.RESULTS.successful, sol.result),
+        result=result,
         fresh=jnp.asarray(False),
     )
     return _where(running, new, state)
