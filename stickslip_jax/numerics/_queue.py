@@ -86,6 +86,13 @@ class _Packing:
 MIN_LANES: int = 2
 
 
+def _take(pick: Array, new, old):
+    """``new``'s rows where ``pick`` (one flag per row), else ``old``'s, leaf by leaf."""
+    return jtu.tree_map(
+        lambda a, b: jnp.where(pick.reshape(-1, *(1,) * (a.ndim - 1)), a, b), new, old
+    )
+
+
 def _repeat_last(a: Array, rows: int) -> Array:
     return jnp.concatenate([a, jnp.repeat(a[-1:], rows, axis=0)])
 
@@ -140,20 +147,23 @@ def queued_solves(
     arguments = _Packing(args)
     start_f, start_i = states.pack(starts)
     args_f, args_i = arguments.pack(args)
-    first = jnp.arange(lanes, dtype=jnp.int32)
-    point = jnp.where(first < n_valid, first, -1)
-    index = jnp.maximum(point, 0)
-    lane_state = states.unpack(start_f[index], start_i[index])
-    idle = point < 0
-    lane_state = eqx.tree_at(
-        lambda s: s.code, lane_state, jnp.where(idle, DONE, lane_state.code).astype(jnp.int8)
-    )
-    lane_f, lane_i = states.pack(lane_state)
+
+    # The lanes are carried as pytrees (the step loop's operands). A lane is free when
+    # its point is -1; each turn of the loop first gives the free lanes the next solves
+    # of the queue, in lane order (so the first turn fills them all), then runs a
+    # segment, then stores the finished solves. Rows are packed only to be stored, and
+    # a refill's rows are unpacked into the select that takes them, where XLA fuses the
+    # slices (unpacking every lane every segment made a slice kernel per leaf).
+    def placeholder(a):
+        return jnp.broadcast_to(a[:1], (lanes, *a.shape[1:]))
+
+    free_lanes = jtu.tree_map(placeholder, starts)
+    free_lanes = eqx.tree_at(lambda s: s.code, free_lanes, jnp.full((lanes,), DONE, jnp.int8))
     carry = (
-        (lane_f, lane_i),
-        (args_f[index], args_i[index]),
-        point,
-        jnp.minimum(jnp.asarray(lanes, jnp.int32), n_valid),
+        free_lanes,
+        jtu.tree_map(placeholder, args),
+        jnp.full((lanes,), -1, jnp.int32),
+        jnp.zeros((), jnp.int32),
         # The finished solves, and a spare last row that takes the other lanes' writes
         # (no index out of range, so no scatter relies on dropping one).
         tuple(_repeat_last(a, 1) for a in (start_f, start_i)),
@@ -162,36 +172,33 @@ def queued_solves(
     )
 
     def cond(carry):
-        return jnp.any(carry[2] >= 0)
+        _, _, point, following, *_ = carry
+        return jnp.any(point >= 0) | (following < n_valid)
 
     def body(carry):
         lane, lane_args, point, following, out, lane_steps, used = carry
-        before = states.unpack(*lane)
-        after = segment(before, arguments.unpack(*lane_args))
-        taken = after.steps - before.steps
+        # The next solves of the queue for the free lanes, in lane order.
+        free = point < 0
+        candidate = following + jnp.cumsum(free, dtype=jnp.int32) - 1
+        refill = free & (candidate < n_valid)
+        new = jnp.minimum(candidate, size - 1)
+        lane = _take(refill, states.unpack(start_f[new], start_i[new]), lane)
+        lane_args = _take(refill, arguments.unpack(args_f[new], args_i[new]), lane_args)
+        point = jnp.where(refill, candidate, point)
+        following = following + jnp.sum(refill, dtype=jnp.int32)
+        after = segment(lane, lane_args)
+        taken = after.steps - lane.steps
         lane_steps = lane_steps + lanes * jnp.max(taken).astype(counter)
         used = used + jnp.sum(taken, dtype=counter)
+        # Store the finished solves; the other lanes write the spare row.
         done = (after.code != RUNNING) & (point >= 0)
-        lane = states.pack(after)
-        # Store the finished solves; the running lanes write the spare row.
         rows = jnp.where(done, point, size)
         out = tuple(
-            o.at[rows].set(x, mode="promise_in_bounds") for o, x in zip(out, lane, strict=True)
+            o.at[rows].set(x, mode="promise_in_bounds")
+            for o, x in zip(out, states.pack(after), strict=True)
         )
-        # The next solves of the queue, in lane order.
-        candidate = following + jnp.cumsum(done, dtype=jnp.int32) - 1
-        refill = done & (candidate < n_valid)
-        new = jnp.minimum(candidate, size - 1)
-        pick = refill[:, None]
-        lane = tuple(
-            jnp.where(pick, s[new], x) for s, x in zip((start_f, start_i), lane, strict=True)
-        )
-        lane_args = tuple(
-            jnp.where(pick, s[new], x) for s, x in zip((args_f, args_i), lane_args, strict=True)
-        )
-        point = jnp.where(done, jnp.where(refill, candidate, -1), point)
-        following = jnp.minimum(following + jnp.sum(done, dtype=jnp.int32), n_valid)
-        return lane, lane_args, point, following, out, lane_steps, used
+        point = jnp.where(done, -1, point)
+        return after, lane_args, point, following, out, lane_steps, used
 
     *_, out, lane_steps, used = jax.lax.while_loop(cond, body, carry)
     out = tuple(o[:size] for o in out)

@@ -192,9 +192,14 @@ def continue_segments(
     t_end = jnp.asarray(args.t_end, dtype)
     floor = _clip_floor(t_end)
 
+    # A finished solve is left as it is: it takes no step, and only its code, result
+    # and ``fresh`` are selected (not every leaf of its state).
+    running = state.code == RUNNING
     # The first segment starts the solver and the controller as ``diffeqsolve`` does
     # (its initial step); a lane's start is computed only in the segments where some
-    # lane is fresh.
+    # lane starts.
+    starting = state.fresh & running
+
     def started():
         tnext, ctrl = controller.init(
             terms, state.t, t_end, state.y, None, args, projected.func, error_order
@@ -202,7 +207,7 @@ def continue_segments(
         tnext = jnp.minimum(tnext, t_end)
         solver_state = projected.init(terms, state.t, tnext, state.y, args)
         return _where(
-            state.fresh,
+            starting,
             (tnext, solver_state, ctrl),
             (state.tnext, state.solver_state, state.controller_state),
         )
@@ -210,11 +215,9 @@ def continue_segments(
     def resumed():
         return state.tnext, state.solver_state, state.controller_state
 
-    tnext, solver_state, ctrl = jax.lax.cond(eqxi.unvmap_any(state.fresh), started, resumed)
-    running = state.code == RUNNING
+    tnext, solver_state, ctrl = jax.lax.cond(eqxi.unvmap_any(starting), started, resumed)
     loop = _Loop(
-        # A finished solve starts at its end, where it takes no step.
-        t=jnp.where(running, state.t, t_end),
+        t=state.t,
         tnext=tnext,
         y=state.y,
         solver_state=solver_state,
@@ -226,7 +229,7 @@ def continue_segments(
     )
 
     def going(loop: _Loop) -> Array:
-        return (loop.t < t_end) & (loop.result == diffrax.RESULTS.successful)
+        return running & (loop.t < t_end) & (loop.result == diffrax.RESULTS.successful)
 
     def cond(loop: _Loop) -> Array:
         return going(loop) & (loop.steps < steps)
@@ -272,7 +275,7 @@ def continue_segments(
     ok = loop.result == diffrax.RESULTS.successful
     code = jnp.where(paused & ~exhausted, RUNNING, jnp.where(ok & ~paused, DONE, FAILED))
     result = diffrax.RESULTS.where(exhausted, diffrax.RESULTS.max_steps_reached, loop.result)
-    new = SegmentState(
+    return SegmentState(
         t=loop.t,
         tnext=loop.tnext,
         y=loop.y,
@@ -280,11 +283,10 @@ def continue_segments(
         controller_state=loop.controller_state,
         steps=total,
         accepted=state.accepted + loop.accepted,
-        code=code.astype(jnp.int8),
-        result=result,
-        fresh=jnp.asarray(False),
+        code=jnp.where(running, code, state.code).astype(jnp.int8),
+        result=diffrax.RESULTS.where(running, result, state.result),
+        fresh=state.fresh & ~running,
     )
-    return _where(running, new, state)
 
 
 def finish_segments(state: SegmentState) -> SolveOutput:
