@@ -16,7 +16,8 @@ A segment is its own ``lax.while_loop`` around the projected solver's ``step`` a
 controller's ``adapt_step_size``, the step of ``diffrax._integrate.loop`` for a solve
 that saves only its end (the same operations in the same order), not one
 ``diffeqsolve`` per segment: diffrax's set-up, its saving and its checks around every
-segment were most of the sweep's compiled program (benchmarks/RESULTS.md, section AA).
+segment made the sweep's programs 1.65x as large before XLA's optimisation, and the
+first call took 1.2-1.3x as long (benchmarks/RESULTS.md, section AA).
 """
 
 from __future__ import annotations
