@@ -112,8 +112,8 @@ def queued_solves(
 ) -> tuple[SegmentState, QueueStats]:
     """The final :class:`SegmentState` of every solve of a queue.
 
-    - ``starts``: the solves after their first step
-      (:func:`~stickslip_jax.numerics._segments.start_segments`), leading axis ``P``;
+    - ``starts``: the solves before their first step
+      (:func:`~stickslip_jax.numerics.fresh_segments`), leading axis ``P``;
       ``args``: their solver arguments, leading axis ``P``.
     - ``n_valid``: only the first ``n_valid`` solves are run (the rest is padding, so a
       queue of any length up to ``P`` reuses one compiled function); the states of the
