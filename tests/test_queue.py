@@ -24,6 +24,7 @@ from stickslip_jax.monitors import DivergenceMonitor
 from stickslip_jax.numerics import (
     Numerics,
     Protocol,
+    continue_lanes,
     continue_segments,
     finish_segments,
     fresh_segments,
@@ -82,15 +83,21 @@ def _one_piece(q0, args, numerics, monitor):
     )(q0, args)
 
 
-def _in_segments(q0, args, numerics, monitor, steps):
+def _without_budget(kw):
+    return {k: v for k, v in kw.items() if k != "max_steps"}
+
+
+def _in_segments(q0, args, numerics, monitor, steps, form="vmap"):
+    """The solves cut into segments of ``steps`` steps: ``continue_segments`` vmapped
+    (``form="vmap"``) or ``continue_lanes``, the batched form the queue uses."""
     kw = {"solver": numerics.solver, "monitor": monitor, "rtol": numerics.rtol}
     kw["atol"] = numerics.atol
-    start = jax.jit(jax.vmap(lambda q, a: fresh_segments(q, a, **kw)))
-    segment = jax.jit(
-        jax.vmap(
-            lambda s, a: continue_segments(s, a, steps=steps, max_steps=numerics.max_steps, **kw)
-        )
-    )
+    kw["max_steps"] = numerics.max_steps
+    start = jax.jit(jax.vmap(lambda q, a: fresh_segments(q, a, **_without_budget(kw))))
+    if form == "vmap":
+        segment = jax.jit(jax.vmap(lambda s, a: continue_segments(s, a, steps=steps, **kw)))
+    else:
+        segment = jax.jit(lambda s, a: continue_lanes(s, a, steps=steps, **kw))
     state = start(q0, args)
     segments = 0
     while bool(jnp.any(state.code == RUNNING)):
@@ -100,11 +107,13 @@ def _in_segments(q0, args, numerics, monitor, steps):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("form", ["vmap", "lanes"])
 @pytest.mark.parametrize("steps", [7, 64, 1000])
-def test_segments_equal_the_solve_in_one_piece(steps):
+def test_segments_equal_the_solve_in_one_piece(steps, form):
     # The nominal solve (one copy, the window monitor) and the twin solve (two copies,
     # the divergence monitor) in segments of 7, 64 and 1000 steps, against the solve in
-    # one piece: state, accumulators, status and step counts identical bit for bit.
+    # one piece: state, accumulators, status and step counts identical bit for bit;
+    # per solve, vmapped, and in the batched form the queue uses.
     system, protocol, numerics = _setup(max_steps=7 * 1000 * 64)
     args = _batched_args(system, protocol, numerics, POINTS)
     n = len(POINTS["v0"])
@@ -112,7 +121,7 @@ def test_segments_equal_the_solve_in_one_piece(steps):
     pair = jnp.broadcast_to(protocol.y0[None], (n, 2, 4)).at[:, 1, 0].add(1e-3)
     for q0, monitor in ((single, nominal_monitor(numerics)), (pair, DivergenceMonitor())):
         whole = _one_piece(q0, args, numerics, monitor)
-        cut, segments = _in_segments(q0, args, numerics, monitor, steps)
+        cut, segments = _in_segments(q0, args, numerics, monitor, steps, form)
         assert segments >= int(np.max(whole.num_accepted_steps)) // steps
         _assert_same(whole.y, cut.y)
         _assert_same(whole.acc, cut.acc)
@@ -122,7 +131,8 @@ def test_segments_equal_the_solve_in_one_piece(steps):
 
 
 @pytest.mark.slow
-def test_segments_spend_the_step_budget_as_one_piece():
+@pytest.mark.parametrize("form", ["vmap", "lanes"])
+def test_segments_spend_the_step_budget_as_one_piece(form):
     # A budget of 300 steps runs out before t_end: the segmented solve stops at the same
     # step with the same state and status (max_steps_reached).
     system, protocol, numerics = _setup(max_steps=300)
@@ -130,7 +140,7 @@ def test_segments_spend_the_step_budget_as_one_piece():
     q0 = jnp.broadcast_to(protocol.y0[None], (len(POINTS["v0"]), 1, 4))
     monitor = nominal_monitor(numerics)
     whole = _one_piece(q0, args, numerics, monitor)
-    cut, _ = _in_segments(q0, args, numerics, monitor, segment_steps_for(300, 64))
+    cut, _ = _in_segments(q0, args, numerics, monitor, segment_steps_for(300, 64), form)
     assert (np.asarray(whole.status) == 1).all()
     _assert_same(whole.status, cut.status)
     _assert_same(whole.y, cut.y)
@@ -152,6 +162,9 @@ def test_segment_steps_divide_the_budget():
         kw |= {"rtol": numerics.rtol, "atol": numerics.atol}
         state = fresh_segments(protocol.y0[None], args, **kw)
         continue_segments(state, args, steps=7, max_steps=300, **kw)
+    with pytest.raises(ValueError, match="divide"):
+        batch = jtu.tree_map(lambda a: jnp.asarray(a)[None], (state, args))
+        continue_lanes(*batch, steps=7, max_steps=300, **kw)
 
 
 def _queue(points, order, lanes, padding, numerics, protocol, system):

@@ -41,6 +41,7 @@ from ._rk import (
 )
 from ._segments import (
     SegmentState as SegmentState,
+    continue_lanes as continue_lanes,
     continue_segments as continue_segments,
     finish_segments as finish_segments,
     fresh_segments as fresh_segments,

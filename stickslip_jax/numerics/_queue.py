@@ -22,7 +22,7 @@ import jax.tree_util as jtu
 from jaxtyping import Array, ArrayLike, Int
 
 from ._field import Args
-from ._segments import DONE, RUNNING, SegmentState, continue_segments
+from ._segments import DONE, RUNNING, SegmentState, continue_lanes
 
 __all__ = ["QueueStats", "queued_solves"]
 
@@ -142,7 +142,6 @@ def queued_solves(
         return jtu.tree_map(lambda a: a[:size], out), stats
     lanes = max(min(lanes, size), MIN_LANES)
     counter = jnp.int64 if jax.config.jax_enable_x64 else jnp.int32
-    segment = jax.vmap(lambda state, a: continue_segments(state, a, **solve))
     states = _Packing(starts)
     arguments = _Packing(args)
     start_f, start_i = states.pack(starts)
@@ -186,7 +185,7 @@ def queued_solves(
         lane_args = _take(refill, arguments.unpack(args_f[new], args_i[new]), lane_args)
         point = jnp.where(refill, candidate, point)
         following = following + jnp.sum(refill, dtype=jnp.int32)
-        after = segment(lane, lane_args)
+        after = continue_lanes(lane, lane_args, **solve)
         taken = after.steps - lane.steps
         lane_steps = lane_steps + lanes * jnp.max(taken).astype(counter)
         used = used + jnp.sum(taken, dtype=counter)

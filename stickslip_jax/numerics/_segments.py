@@ -39,6 +39,7 @@ from ._solver import AbstractMonitor, ProjectedSolver, SolveOutput, _q_norm, sta
 
 __all__ = [
     "SegmentState",
+    "continue_lanes",
     "continue_segments",
     "finish_segments",
     "fresh_segments",
@@ -165,59 +166,47 @@ def fresh_segments(
     )
 
 
-def continue_segments(
-    state: SegmentState,
-    args: Args,
-    *,
-    steps: int,
-    max_steps: int,
-    solver: diffrax.AbstractAdaptiveSolver,
-    monitor: AbstractMonitor,
-    rtol: ArrayLike,
-    atol: ArrayLike,
-) -> SegmentState:
-    """Up to ``steps`` more steps of a running solve (a finished one is left as it is).
+class _How(eqx.Module):
+    """How a segment steps (the keyword arguments of :func:`continue_segments`)."""
 
-    ``steps`` must divide ``max_steps`` (:func:`segment_steps_for`), so that a solve
-    that runs out of its budget stops where the solve in one piece does.
-    """
-    if max_steps % steps:
-        raise ValueError(f"`steps` ({steps}) must divide `max_steps` ({max_steps}).")
-    dtype = state.t.dtype
-    # The term as ``diffeqsolve`` wraps it for a forward solve (so, as there, the PID
-    # controller's first step is its fallback of 0.01, not its estimate for an ODETerm).
+    steps: int = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+    solver: diffrax.AbstractAdaptiveSolver
+    monitor: AbstractMonitor
+    rtol: ArrayLike
+    atol: ArrayLike
+
+
+def _parts(args: Args, how: _How, dtype):
+    """A lane's term, projected solver, controller and error order. The term is wrapped
+    as ``diffeqsolve`` wraps it for a forward solve (so, as there, the PID controller's
+    first step is its fallback of 0.01, not its estimate for an ODETerm)."""
     terms = WrapTerm(diffrax.ODETerm(vector_field), 1)
-    projected = ProjectedSolver(solver, monitor)
-    controller = _inner_controller(args, rtol, atol, dtype)
-    error_order = projected.error_order(terms)
+    projected = ProjectedSolver(how.solver, how.monitor)
+    controller = _inner_controller(args, how.rtol, how.atol, dtype)
+    return terms, projected, controller, projected.error_order(terms)
+
+
+def _started(state: SegmentState, args: Args, how: _How):
+    """``(tnext, solver_state, controller_state)`` of a lane's first step, as
+    ``diffeqsolve`` starts the solver and the controller (its initial step)."""
+    dtype = state.t.dtype
+    terms, projected, controller, error_order = _parts(args, how, dtype)
     t_end = jnp.asarray(args.t_end, dtype)
-    floor = _clip_floor(t_end)
+    tnext, ctrl = controller.init(
+        terms, state.t, t_end, state.y, None, args, projected.func, error_order
+    )
+    tnext = jnp.minimum(tnext, t_end)
+    solver_state = projected.init(terms, state.t, tnext, state.y, args)
+    return tnext, solver_state, ctrl
 
-    # A finished solve is left as it is: it takes no step, and only its code, result
-    # and ``fresh`` are selected (not every leaf of its state).
-    running = state.code == RUNNING
-    # The first segment starts the solver and the controller as ``diffeqsolve`` does
-    # (its initial step); a lane's start is computed only in the segments where some
-    # lane starts.
-    starting = state.fresh & running
 
-    def started():
-        tnext, ctrl = controller.init(
-            terms, state.t, t_end, state.y, None, args, projected.func, error_order
-        )
-        tnext = jnp.minimum(tnext, t_end)
-        solver_state = projected.init(terms, state.t, tnext, state.y, args)
-        return _where(
-            starting,
-            (tnext, solver_state, ctrl),
-            (state.tnext, state.solver_state, state.controller_state),
-        )
+def _resumed(state: SegmentState):
+    return state.tnext, state.solver_state, state.controller_state
 
-    def resumed():
-        return state.tnext, state.solver_state, state.controller_state
 
-    tnext, solver_state, ctrl = jax.lax.cond(eqxi.unvmap_any(starting), started, resumed)
-    loop = _Loop(
+def _start_loop(state: SegmentState, tnext, solver_state, ctrl) -> _Loop:
+    return _Loop(
         t=state.t,
         tnext=tnext,
         y=state.y,
@@ -229,50 +218,57 @@ def continue_segments(
         accepted=jnp.zeros((), jnp.int32),
     )
 
-    def going(loop: _Loop) -> Array:
-        return running & (loop.t < t_end) & (loop.result == diffrax.RESULTS.successful)
 
-    def cond(loop: _Loop) -> Array:
-        return going(loop) & (loop.steps < steps)
+def _going(loop: _Loop, running: Array, args: Args) -> Array:
+    """Whether a lane takes another step (before the segment's step limit)."""
+    t_end = jnp.asarray(args.t_end, loop.t.dtype)
+    return running & (loop.t < t_end) & (loop.result == diffrax.RESULTS.successful)
 
-    def body(loop: _Loop) -> _Loop:
-        # ``diffrax._integrate.loop``'s step, without what it saves.
-        y1, y_error, _, solver_state, solver_result = projected.step(
-            terms, loop.t, loop.tnext, loop.y, args, loop.solver_state, loop.made_jump
-        )
-        y_error = jtu.tree_map(lambda e: jnp.where(jnp.isnan(e), jnp.inf, e), y_error)
-        keep, tprev, tnext, made_jump, ctrl, controller_result = controller.adapt_step_size(
-            loop.t,
-            loop.tnext,
-            loop.y,
-            y1,
-            args,
-            y_error,
-            error_order,
-            loop.controller_state,
-        )
-        tprev = jnp.minimum(tprev, t_end)
-        clipped = jnp.where(keep, t_end, tprev + 0.5 * (t_end - tprev))
-        tnext = jnp.where(tnext > floor, clipped, tnext)
-        solver_result = diffrax.RESULTS.where(keep, solver_result, diffrax.RESULTS.successful)
-        result = diffrax.RESULTS.where(_okay(loop.result), solver_result, loop.result)
-        result = diffrax.RESULTS.where(_okay(result), controller_result, result)
-        return _Loop(
-            t=tprev,
-            tnext=tnext,
-            y=_where(keep, y1, loop.y),
-            solver_state=_where(keep, solver_state, loop.solver_state),
-            controller_state=ctrl,
-            made_jump=jnp.where(keep, made_jump, loop.made_jump),
-            result=result,
-            steps=loop.steps + 1,
-            accepted=loop.accepted + jnp.where(keep, 1, 0).astype(jnp.int32),
-        )
 
-    loop = jax.lax.while_loop(cond, body, loop)
-    paused = going(loop)
+def _step(loop: _Loop, args: Args, how: _How, floor: Array) -> _Loop:
+    """One step of a lane: ``diffrax._integrate.loop``'s step, without what it saves
+    (``floor``: :func:`_clip_floor` of ``t_end``, computed once per segment)."""
+    dtype = loop.t.dtype
+    terms, projected, controller, error_order = _parts(args, how, dtype)
+    t_end = jnp.asarray(args.t_end, dtype)
+    y1, y_error, _, solver_state, solver_result = projected.step(
+        terms, loop.t, loop.tnext, loop.y, args, loop.solver_state, loop.made_jump
+    )
+    y_error = jtu.tree_map(lambda e: jnp.where(jnp.isnan(e), jnp.inf, e), y_error)
+    keep, tprev, tnext, made_jump, ctrl, controller_result = controller.adapt_step_size(
+        loop.t,
+        loop.tnext,
+        loop.y,
+        y1,
+        args,
+        y_error,
+        error_order,
+        loop.controller_state,
+    )
+    tprev = jnp.minimum(tprev, t_end)
+    clipped = jnp.where(keep, t_end, tprev + 0.5 * (t_end - tprev))
+    tnext = jnp.where(tnext > floor, clipped, tnext)
+    solver_result = diffrax.RESULTS.where(keep, solver_result, diffrax.RESULTS.successful)
+    result = diffrax.RESULTS.where(_okay(loop.result), solver_result, loop.result)
+    result = diffrax.RESULTS.where(_okay(result), controller_result, result)
+    return _Loop(
+        t=tprev,
+        tnext=tnext,
+        y=_where(keep, y1, loop.y),
+        solver_state=_where(keep, solver_state, loop.solver_state),
+        controller_state=ctrl,
+        made_jump=jnp.where(keep, made_jump, loop.made_jump),
+        result=result,
+        steps=loop.steps + 1,
+        accepted=loop.accepted + jnp.where(keep, 1, 0).astype(jnp.int32),
+    )
+
+
+def _ended(state: SegmentState, running: Array, loop: _Loop, args: Args, how: _How):
+    """The state after a segment's loop (a finished solve only changes its ``fresh``)."""
+    paused = _going(loop, running, args)
     total = state.steps + loop.steps
-    exhausted = paused & (total >= max_steps)
+    exhausted = paused & (total >= how.max_steps)
     ok = loop.result == diffrax.RESULTS.successful
     code = jnp.where(paused & ~exhausted, RUNNING, jnp.where(ok & ~paused, DONE, FAILED))
     result = diffrax.RESULTS.where(exhausted, diffrax.RESULTS.max_steps_reached, loop.result)
@@ -288,6 +284,107 @@ def continue_segments(
         result=diffrax.RESULTS.where(running, result, state.result),
         fresh=state.fresh & ~running,
     )
+
+
+def _how(steps, max_steps, solver, monitor, rtol, atol) -> _How:
+    if max_steps % steps:
+        raise ValueError(f"`steps` ({steps}) must divide `max_steps` ({max_steps}).")
+    return _How(steps, max_steps, solver, monitor, rtol, atol)
+
+
+def continue_segments(
+    state: SegmentState,
+    args: Args,
+    *,
+    steps: int,
+    max_steps: int,
+    solver: diffrax.AbstractAdaptiveSolver,
+    monitor: AbstractMonitor,
+    rtol: ArrayLike,
+    atol: ArrayLike,
+) -> SegmentState:
+    """Up to ``steps`` more steps of a running solve (a finished one is left as it is).
+
+    ``steps`` must divide ``max_steps`` (:func:`segment_steps_for`), so that a solve
+    that runs out of its budget stops where the solve in one piece does. One solve;
+    :func:`continue_lanes` is the same for a batch, as ``jax.vmap`` of this would be.
+    """
+    how = _how(steps, max_steps, solver, monitor, rtol, atol)
+    # A finished solve is left as it is: it takes no step, and only its code, result
+    # and ``fresh`` are selected (not every leaf of its state).
+    running = state.code == RUNNING
+    # The first segment starts the solver and the controller as ``diffeqsolve`` does;
+    # under ``vmap``, a lane's start is computed only in the segments where some lane
+    # starts.
+    starting = state.fresh & running
+
+    def started():
+        return _where(starting, _started(state, args, how), _resumed(state))
+
+    tnext, solver_state, ctrl = jax.lax.cond(
+        eqxi.unvmap_any(starting), started, lambda: _resumed(state)
+    )
+    floor = _clip_floor(jnp.asarray(args.t_end, state.t.dtype))
+    loop = jax.lax.while_loop(
+        lambda loop: _going(loop, running, args) & (loop.steps < steps),
+        lambda loop: _step(loop, args, how, floor),
+        _start_loop(state, tnext, solver_state, ctrl),
+    )
+    return _ended(state, running, loop, args, how)
+
+
+def _lanes_where(pick: Array, new, old):
+    """``new``'s lanes where ``pick`` (one flag per lane, the leading axis), else
+    ``old``'s, leaf by leaf (the select of a vmapped ``jnp.where``)."""
+    return jtu.tree_map(
+        lambda a, b: jnp.where(pick.reshape(-1, *(1,) * (a.ndim - 1)), a, b), new, old
+    )
+
+
+def continue_lanes(
+    states: SegmentState,
+    args: Args,
+    *,
+    steps: int,
+    max_steps: int,
+    solver: diffrax.AbstractAdaptiveSolver,
+    monitor: AbstractMonitor,
+    rtol: ArrayLike,
+    atol: ArrayLike,
+) -> SegmentState:
+    """:func:`continue_segments` of every lane of a batch (``states`` and ``args`` with
+    a leading lane axis): the same program as ``jax.vmap`` of it, written out.
+
+    The step loop runs while any lane steps, and a lane that does not keeps its state
+    (the select that ``vmap`` of a ``while_loop`` puts into its body). Written out, the
+    step is traced and batched once; ``vmap`` of a ``while_loop`` batches its body up to
+    three times, to find which of its values are batched (0.45 s of the paper's
+    nominal pass, benchmarks/RESULTS.md, section AB).
+    """
+    how = _how(steps, max_steps, solver, monitor, rtol, atol)
+    lanes = jax.vmap
+    running = states.code == RUNNING
+    starting = states.fresh & running
+
+    def started():
+        new = lanes(lambda s, a: _started(s, a, how))(states, args)
+        return _lanes_where(starting, new, lanes(_resumed)(states))
+
+    tnext, solver_state, ctrl = jax.lax.cond(
+        jnp.any(starting), started, lambda: lanes(_resumed)(states)
+    )
+    loop = lanes(_start_loop)(states, tnext, solver_state, ctrl)
+    floor = lanes(lambda a: _clip_floor(jnp.asarray(a.t_end, states.t.dtype)))(args)
+
+    def stepping(loop: _Loop) -> Array:
+        return lanes(_going)(loop, running, args) & (loop.steps < steps)
+
+    def body(loop: _Loop) -> _Loop:
+        new = lanes(lambda lp, a, f: _step(lp, a, how, f))(loop, args, floor)
+        return _lanes_where(stepping(loop), new, loop)
+
+    loop = jax.lax.while_loop(lambda loop: jnp.any(stepping(loop)), body, loop)
+    return lanes(lambda s, r, lp, a: _ended(s, r, lp, a, how))(states, running, loop, args)
 
 
 def finish_segments(state: SegmentState) -> SolveOutput:
