@@ -30,12 +30,12 @@ does not compile the sweep again: ``STICKSLIP_JAX_COMPILATION_CACHE`` is a direc
 told otherwise. The programs of the package's sweeps on CPU devices (``classify_grid``'s
 passes, ``simulate``'s chunks: the top-level programs of ``sweep._devices``) are compiled
 with ``xla_cpu_prefer_vector_width=512`` instead (:func:`compiler_options`,
-``jax.jit(..., compiler_options=...)``: nothing else of the process changes). On this
+``jax.jit(..., compiler_options=...)``: nothing else of the process changes). On an
 AVX-512 machine the paper's section took 0.93x the time with it, with the same results
-bit for bit (benchmarks/RESULTS.md, section W); a CPU without 512-bit registers uses
-what it has. ``STICKSLIP_JAX_VECTOR_WIDTH``: ``512`` (default), ``256``, ``128`` or
-``off`` (XLA's own choice); an ``--xla_cpu_prefer_vector_width`` in the user's
-``XLA_FLAGS`` is kept.
+bit for bit (benchmarks/RESULTS.md, section W); on an AVX2 CPU without 512-bit
+registers, 0.94-0.96x the time with 256-bit vectors (one core; section AB).
+``STICKSLIP_JAX_VECTOR_WIDTH``: ``512`` (default), ``256``, ``128`` or ``off`` (XLA's
+own choice); an ``--xla_cpu_prefer_vector_width`` in the user's ``XLA_FLAGS`` is kept.
 
 **Memory maps.** On Linux, XLA maps the machine code of every compiled program into the
 process in small pieces (three maps per kernel: about 650 per pass of ``classify_grid``
