@@ -18,6 +18,8 @@ that saves only its end (the same operations in the same order), not one
 ``diffeqsolve`` per segment: diffrax's set-up, its saving and its checks around every
 segment made the sweep's programs 1.65x as large before XLA's optimisation, and the
 first call took 1.2-1.3x as long (benchmarks/RESULTS.md, section AA).
+:func:`continue_lanes` is the segment of a batch of lanes, the program of ``jax.vmap``
+of :func:`continue_segments` written out (the queue's form).
 """
 
 from __future__ import annotations
@@ -358,33 +360,33 @@ def continue_lanes(
     The step loop runs while any lane steps, and a lane that does not keeps its state
     (the select that ``vmap`` of a ``while_loop`` puts into its body). Written out, the
     step is traced and batched once; ``vmap`` of a ``while_loop`` batches its body up to
-    three times, to find which of its values are batched (0.45 s of the paper's
-    nominal pass, benchmarks/RESULTS.md, section AB).
+    three times, to find which of its values are batched (a segment of 128 lanes of
+    the paper's section traced in 0.19x the time; XLA compiles the same program:
+    benchmarks/RESULTS.md, section AB).
     """
     how = _how(steps, max_steps, solver, monitor, rtol, atol)
-    lanes = jax.vmap
     running = states.code == RUNNING
     starting = states.fresh & running
 
     def started():
-        new = lanes(lambda s, a: _started(s, a, how))(states, args)
-        return _lanes_where(starting, new, lanes(_resumed)(states))
+        new = jax.vmap(lambda s, a: _started(s, a, how))(states, args)
+        return _lanes_where(starting, new, jax.vmap(_resumed)(states))
 
     tnext, solver_state, ctrl = jax.lax.cond(
-        jnp.any(starting), started, lambda: lanes(_resumed)(states)
+        jnp.any(starting), started, lambda: jax.vmap(_resumed)(states)
     )
-    loop = lanes(_start_loop)(states, tnext, solver_state, ctrl)
-    floor = lanes(lambda a: _clip_floor(jnp.asarray(a.t_end, states.t.dtype)))(args)
+    loop = jax.vmap(_start_loop)(states, tnext, solver_state, ctrl)
+    floor = jax.vmap(lambda a: _clip_floor(jnp.asarray(a.t_end, states.t.dtype)))(args)
 
     def stepping(loop: _Loop) -> Array:
-        return lanes(_going)(loop, running, args) & (loop.steps < steps)
+        return jax.vmap(_going)(loop, running, args) & (loop.steps < steps)
 
     def body(loop: _Loop) -> _Loop:
-        new = lanes(lambda lp, a, f: _step(lp, a, how, f))(loop, args, floor)
+        new = jax.vmap(lambda lp, a, f: _step(lp, a, how, f))(loop, args, floor)
         return _lanes_where(stepping(loop), new, loop)
 
     loop = jax.lax.while_loop(lambda loop: jnp.any(stepping(loop)), body, loop)
-    return lanes(lambda s, r, lp, a: _ended(s, r, lp, a, how))(states, running, loop, args)
+    return jax.vmap(lambda s, r, lp, a: _ended(s, r, lp, a, how))(states, running, loop, args)
 
 
 def finish_segments(state: SegmentState) -> SolveOutput:
