@@ -22,7 +22,7 @@ import jax.tree_util as jtu
 from jaxtyping import Array, ArrayLike, Int
 
 from ._field import Args
-from ._segments import DONE, RUNNING, SegmentState, continue_lanes
+from ._segments import DONE, RUNNING, SegmentState, _lanes_where, continue_lanes
 
 __all__ = ["QueueStats", "queued_solves"]
 
@@ -84,13 +84,6 @@ class _Packing:
 
 #: The fewest lanes a queue runs on (a queue of fewer solves is padded).
 MIN_LANES: int = 2
-
-
-def _take(pick: Array, new, old):
-    """``new``'s rows where ``pick`` (one flag per row), else ``old``'s, leaf by leaf."""
-    return jtu.tree_map(
-        lambda a, b: jnp.where(pick.reshape(-1, *(1,) * (a.ndim - 1)), a, b), new, old
-    )
 
 
 def _repeat_last(a: Array, rows: int) -> Array:
@@ -181,8 +174,8 @@ def queued_solves(
         candidate = following + jnp.cumsum(free, dtype=jnp.int32) - 1
         refill = free & (candidate < n_valid)
         new = jnp.minimum(candidate, size - 1)
-        lane = _take(refill, states.unpack(start_f[new], start_i[new]), lane)
-        lane_args = _take(refill, arguments.unpack(args_f[new], args_i[new]), lane_args)
+        lane = _lanes_where(refill, states.unpack(start_f[new], start_i[new]), lane)
+        lane_args = _lanes_where(refill, arguments.unpack(args_f[new], args_i[new]), lane_args)
         point = jnp.where(refill, candidate, point)
         following = following + jnp.sum(refill, dtype=jnp.int32)
         after = continue_lanes(lane, lane_args, **solve)
