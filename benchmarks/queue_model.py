@@ -7,8 +7,10 @@ segment's slowest lane is done, so a lane idles (a) from its solve's end to its
 segment's end, and (b) at the end of the queue, when there is no solve left for it.
 This script replays that schedule in NumPy from the steps each solve tries, without
 JAX: the points dealt to the devices in turn (device ``d`` of ``D`` takes points
-``d, d + D, ...``), the first pass in grid order, the second sorted by the first's
-accepted steps, most first (as ``sweep._batch._queued_group`` does). The steps tried
+``d, d + D, ...``), the first pass in grid order, the second sorted by the steps the
+first tried, most first (as ``sweep._batch._queued_group`` does with
+``sweep.CLASSIFY_QUEUED``; ``--twin-order accepted``: by its accepted steps, as before
+section AF). The steps tried
 per point come from the C reference (``c_reference/stickslip.c``, which takes the
 library's steps: ``attempts_nominal`` and ``attempts_twin``), run once on the paper's
 section, or from ``--from`` (a C output file).
@@ -69,13 +71,20 @@ def queue(costs: np.ndarray, lanes: int, steps: int, shrink=()) -> tuple[int, in
         remaining[busy] = left
 
 
-def passes(data: dict, lanes: int, steps: int, devices: int, shrink=()) -> dict:
+#: The first pass's output that orders the second: the steps tried (the library) or
+#: accepted (before section AF).
+TWIN_ORDER = {"tried": "attempts_nominal", "accepted": "n_nominal"}
+
+
+def passes(
+    data: dict, lanes: int, steps: int, devices: int, shrink=(), twin_order: str = "tried"
+) -> dict:
     """Both passes of the section on ``devices`` queues: per pass the utilisation,
     the lane-steps and the devices' spread (max / mean of their lane-steps)."""
     n = len(data["attempts_nominal"])
     orders = {
         "nominal": np.arange(n),
-        "twin": np.argsort(data["n_nominal"], kind="stable")[::-1],
+        "twin": np.argsort(data[TWIN_ORDER[twin_order]], kind="stable")[::-1],
     }
     out = {}
     for name, order in orders.items():
@@ -105,6 +114,7 @@ def main(argv=None):
     ap.add_argument("--devices", type=int, default=2)
     ap.add_argument("--layouts", default="128:64,64:128,64:64,32:64,256:64")
     ap.add_argument("--shrink", default="", help="e.g. 64,32: widths of a narrowing tail")
+    ap.add_argument("--twin-order", choices=sorted(TWIN_ORDER), default="tried")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     info = C.machine_info(benchmark="queue_model")
@@ -116,14 +126,15 @@ def main(argv=None):
         data = c_compare.run_c(c_compare.build(), "queue_model_c.txt", reps=1)["data"]
     layouts = [tuple(int(x) for x in v.split(":")) for v in args.layouts.split(",")]
     shrink = tuple(int(x) for x in args.shrink.split(",") if x)
-    base = cost(passes(data, *DEFAULT, args.devices))
-    rows, out = [], {"info": info, "devices": args.devices, "layouts": {}}
+    order = args.twin_order
+    base = cost(passes(data, *DEFAULT, args.devices, twin_order=order))
+    rows, out = [], {"info": info, "devices": args.devices, "twin_order": order, "layouts": {}}
     variants = [(lanes, steps, ()) for lanes, steps in layouts]
     if shrink:
         variants.append((*DEFAULT, shrink))
     for lanes, steps, narrow in variants:
-        r = passes(data, lanes, steps, args.devices, narrow)
-        whole = passes(data, lanes, 1, args.devices, narrow)  # no segment ends
+        r = passes(data, lanes, steps, args.devices, narrow, order)
+        whole = passes(data, lanes, 1, args.devices, narrow, order)  # no segment ends
         for name in ("nominal", "twin"):
             r[name]["lost_to_segment_ends"] = (
                 r[name]["lane_steps"] - whole[name]["lane_steps"]
@@ -145,7 +156,10 @@ def main(argv=None):
                 r["cost_vs_default"],
             ]
         )
-    print(f"## The queue replayed on {args.devices} devices ({len(data['n_nominal'])} points)")
+    print(
+        f"## The queue replayed on {args.devices} devices ({len(data['n_nominal'])} points, "
+        f"the twin pass sorted by the nominal steps {order})"
+    )
     print(
         C.table(
             [

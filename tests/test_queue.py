@@ -38,7 +38,7 @@ from stickslip_jax.numerics import (
     solve_copies,
 )
 from stickslip_jax.numerics._segments import RUNNING
-from stickslip_jax.sweep import CLASSIFY, CLASSIFY_QUEUED, classify_batch
+from stickslip_jax.sweep import CLASSIFY, CLASSIFY_QUEUED, QueueBatch, classify_batch, nominal_queue
 
 #: Points of the paper's section (T02 = 19.62): stick-slip, chaotic, slip-slip, and
 #: T01 = 0 (no friction on the first mass).
@@ -242,6 +242,23 @@ def test_queue_keeps_lanes_busier_than_chunks():
     queue = int(stats.used_steps) / int(stats.lane_steps)
     assert queue > chunks
     assert queue > 0.85
+
+
+def test_nominal_queue_reports_the_steps_each_solve_tried():
+    # The queued sweep orders its twin pass by the steps each nominal solve tried
+    # (rejected ones too: they predict the twin's cost better than the accepted ones,
+    # benchmarks/RESULTS.md, section AF). Per point they add up to the steps the
+    # queue's own bookkeeping counted, and exceed the accepted steps where a step was
+    # rejected; the two padding points count none.
+    system, protocol, numerics = _setup()
+    values = {k: jnp.asarray(v + v[-1:] * 2) for k, v in POINTS.items()}
+    batch = QueueBatch(values, None, jnp.asarray(len(POINTS["v0"])), lanes=2)
+    out, stats = nominal_queue(batch, system, protocol, numerics)
+    tried, accepted = np.asarray(out["steps_tried"]), np.asarray(out["n_steps"])
+    assert CLASSIFY_QUEUED.order_by == "steps_tried"
+    assert tried.sum() == int(stats["used_steps"])
+    assert (tried[6:] == 0).all()
+    assert (tried[:6] >= accepted[:6]).all() and (tried[:6] > accepted[:6]).any()
 
 
 @pytest.mark.parametrize(

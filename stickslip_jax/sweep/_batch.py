@@ -12,10 +12,11 @@ tolerances are traced, so changing them never recompiles.
 ``classify_grid`` runs in two passes over groups of up to ``SORT_GROUP_CHUNKS`` chunks
 per local device: first :func:`~stickslip_jax.indicators.nominal_pass` of every point,
 then :func:`~stickslip_jax.indicators.twin_pass` over the same points **sorted by the
-nominal solve's step count** (the twin solve's step count follows the nominal one's,
-correlation 0.98 on the paper's section). By default
-(:data:`~stickslip_jax.sweep.CLASSIFY_QUEUED`) each pass is one queue of solves per
-device, the twin queue most expensive first (``_passes.py``; :func:`_queued_group`),
+nominal solve's step count** (the twin solve's cost follows the nominal one's). By
+default (:data:`~stickslip_jax.sweep.CLASSIFY_QUEUED`) each pass is one queue of solves
+per device, the twin queue most expensive first by the steps the nominal solve tried
+(correlation 0.985 with the twin's on the paper's section; ``_passes.py``;
+:func:`_queued_group`),
 and all devices run one program (``_devices.sharded_call``). With ``queue=False``
 (:data:`~stickslip_jax.sweep.CLASSIFY`) the passes run chunk by chunk: a vmapped
 adaptive solve steps every lane until the slowest one finishes, and sorted chunks waste

@@ -14,7 +14,7 @@ Two forms of the same computation (results identical, bit for bit):
   :func:`twin_batch` vmap :func:`~stickslip_jax.indicators.nominal_pass` /
   :func:`~stickslip_jax.indicators.twin_pass` over a chunk of points; a chunk's lanes
   all wait for its slowest point (lane utilisation 0.75 in the nominal pass of the
-  paper's section, 0.83 in the sorted twin pass; the queue's 0.97).
+  paper's section, 0.83 in the sorted twin pass; the queue's 0.97 and 0.98).
 
 A twin solve sampled at given times (an indicator's ``twin_times``, e.g. the orbit test)
 cannot be cut into segments; such a sweep uses the chunks (:func:`classify_batch`).
@@ -156,7 +156,9 @@ def _fresh(q0, args, numerics, monitor):
 def nominal_queue(batch: QueueBatch, template, protocol, numerics) -> tuple[dict, dict]:
     """``nominal_pass`` of every point of ``batch``, its solves queued on
     ``batch.lanes`` lanes; returns ``(outputs, stats)``, ``stats`` the lane steps
-    computed and used (``lane_steps``, ``used_steps``)."""
+    computed and used (``lane_steps``, ``used_steps``). ``outputs`` also holds
+    ``steps_tried``, the steps the solve tried (accepted and rejected), by which
+    :data:`CLASSIFY_QUEUED` orders the twin pass."""
     monitor = nominal_monitor(numerics)
 
     def start(v):
@@ -168,7 +170,8 @@ def nominal_queue(batch: QueueBatch, template, protocol, numerics) -> tuple[dict
 
     def finish(v, state):
         system = with_parameters(template, v)
-        return nominal_outputs(system, protocol, numerics, finish_segments(state))
+        out = nominal_outputs(system, protocol, numerics, finish_segments(state))
+        return {**out, "steps_tried": state.steps}
 
     out = _chunk_map(finish, (batch.values, states), batch.lanes, batch.n_valid)
     return out, stats
@@ -226,8 +229,12 @@ def twin_batch(inputs: tuple[dict, dict], template, protocol, numerics) -> dict:
 
 
 #: ``classify_grid``'s sweep: :func:`nominal_queue`, then :func:`twin_queue` ordered by
-#: the nominal solve's accepted steps. Same results as ``classify_point`` vmapped.
-CLASSIFY_QUEUED = TwoPassBatch(nominal_queue, twin_queue, "n_steps", queued=True)
+#: the steps the nominal solve tried, the most first. Those predict the twin solve's
+#: steps better than the accepted steps do (correlation 0.985 against 0.922 on the
+#: paper's section), so each queue's tail is shorter: the twin pass's lane utilisation
+#: 0.966 -> 0.973 in a replay of the queue (benchmarks/RESULTS.md, section AF). Same
+#: results as ``classify_point`` vmapped, in any order.
+CLASSIFY_QUEUED = TwoPassBatch(nominal_queue, twin_queue, "steps_tried", queued=True)
 
 #: The same sweep in chunks (:func:`nominal_batch`, :func:`twin_batch`): with
 #: ``queue=False``, and for a twin solve sampled at given times.
