@@ -10,10 +10,12 @@ JAX: the points dealt to the devices in turn (device ``d`` of ``D`` takes points
 ``d, d + D, ...``), the first pass in grid order, the second sorted by the steps the
 first tried, most first (as ``sweep._batch._queued_group`` does with
 ``sweep.CLASSIFY_QUEUED``; ``--twin-order accepted``: by its accepted steps, as before
-section AF). The steps tried
-per point come from the C reference (``c_reference/stickslip.c``, which takes the
-library's steps: ``attempts_nominal`` and ``attempts_twin``), run once on the paper's
-section, or from ``--from`` (a C output file).
+section AF). The steps tried per point come from the C reference
+(``c_reference/stickslip.c``: ``attempts_nominal`` and ``attempts_twin``), run once on
+the paper's section, or from ``--from`` (a C output file). The C reference is an
+independent implementation of the library's solver; its accepted steps differ from the
+library's by 0.37 % at the median point of the section (at most 10 %), so the replay is
+a model of the library's queue, not the queue itself.
 
 Reported for each layout (lanes x steps per segment): the lane utilisation of both
 passes (steps tried / lane-steps computed, as the queue's own ``QueueStats``), what

@@ -231,9 +231,9 @@ def twin_batch(inputs: tuple[dict, dict], template, protocol, numerics) -> dict:
 #: ``classify_grid``'s sweep: :func:`nominal_queue`, then :func:`twin_queue` ordered by
 #: the steps the nominal solve tried, the most first. Those predict the twin solve's
 #: steps better than the accepted steps do (correlation 0.985 against 0.922 on the
-#: paper's section), so each queue's tail is shorter: the twin pass's lane utilisation
-#: 0.968 -> 0.976 on that section (benchmarks/RESULTS.md, section AF). Same results as
-#: ``classify_point`` vmapped, in any order.
+#: paper's section, the C reference's counts), so each queue's tail is shorter: the twin
+#: pass's lane utilisation 0.968 -> 0.976 on that section (benchmarks/RESULTS.md,
+#: section AF). Same results as ``classify_point`` vmapped, in any order.
 CLASSIFY_QUEUED = TwoPassBatch(nominal_queue, twin_queue, "steps_tried", queued=True)
 
 #: The same sweep in chunks (:func:`nominal_batch`, :func:`twin_batch`): with
