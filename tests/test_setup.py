@@ -75,15 +75,20 @@ def test_bad_setting_is_an_error():
     assert run.returncode != 0 and "STICKSLIP_JAX_CPU_DEVICES" in run.stderr
 
 
+#: A fresh process that starts JAX before importing the package, recording the warnings
+#: of the import: prints their number, then the first one's message.
+JAX_FIRST = (
+    "import warnings, jax.numpy as jnp; jnp.ones(1)\n"
+    "with warnings.catch_warnings(record=True) as w:\n"
+    "    warnings.simplefilter('always')\n"
+    "    import stickslip_jax\n"
+    "print(len(w)); print(w[0].message)"
+)
+
+
 @pytest.mark.skipif(CORES < 2, reason="one core: one device is all there is")
 def test_warning_when_jax_started_first():
-    code = (
-        "import warnings, jax.numpy as jnp; jnp.ones(1)\n"
-        "with warnings.catch_warnings(record=True) as w:\n"
-        "    warnings.simplefilter('always')\n"
-        "    import stickslip_jax\n"
-        "print(len(w)); print(w[0].message)"
-    )
+    code = JAX_FIRST
     run = _run(code)
     assert run.returncode == 0, run.stderr
     count, message = run.stdout.split("\n", 1)
@@ -150,13 +155,7 @@ def test_loop_kernels_bad_setting_is_an_error():
 
 
 def test_warning_when_jax_started_first_without_loop_kernels():
-    code = (
-        "import warnings, jax.numpy as jnp; jnp.ones(1)\n"
-        "with warnings.catch_warnings(record=True) as w:\n"
-        "    warnings.simplefilter('always')\n"
-        "    import stickslip_jax\n"
-        "print(len(w)); print(w[0].message)"
-    )
+    code = JAX_FIRST
     # One device asked for, so the warning is about the loops alone.
     run = _run(code, STICKSLIP_JAX_CPU_DEVICES="1")
     assert run.returncode == 0, run.stderr
