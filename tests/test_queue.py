@@ -39,6 +39,7 @@ from stickslip_jax.numerics import (
 )
 from stickslip_jax.numerics._segments import RUNNING
 from stickslip_jax.sweep import CLASSIFY, CLASSIFY_QUEUED, QueueBatch, classify_batch, nominal_queue
+from stickslip_jax.sweep._passes import _chunk_map
 
 #: Points of the paper's section (T02 = 19.62): stick-slip, chaotic, slip-slip, and
 #: T01 = 0 (no friction on the first mass).
@@ -259,6 +260,24 @@ def test_nominal_queue_reports_the_steps_each_solve_tried():
     assert tried.sum() == int(stats["used_steps"])
     assert (tried[6:] == 0).all()
     assert (tried[:6] >= accepted[:6]).all() and (tried[:6] > accepted[:6]).any()
+
+
+def test_parts_around_the_queue_mapped_at_once_unless_they_loop():
+    # The parts before and after the queue's solves (``_chunk_map``): without a loop
+    # all the queue's points at once, padding too; with a loop (an indicator's own
+    # solve) chunk by chunk, the chunks of padding only skipped (zeros). Eight points
+    # on two lanes, three real: chunks 0 and 1 are computed, 2 and 3 are padding.
+    x = jnp.arange(1.0, 9.0)
+    doubled = _chunk_map(lambda a: 2.0 * a, (x,), 2, jnp.asarray(3))
+    np.testing.assert_array_equal(doubled, 2.0 * np.arange(1.0, 9.0))
+
+    def four_times(a):
+        return jax.lax.while_loop(lambda s: s[0] < 3, lambda s: (s[0] + 1, s[1] + a), (0, a))[1]
+
+    looped = _chunk_map(four_times, (x,), 2, jnp.asarray(3))
+    np.testing.assert_array_equal(looped, [4.0, 8.0, 12.0, 16.0, 0.0, 0.0, 0.0, 0.0])
+    nested = _chunk_map(lambda a: jax.jit(four_times)(a), (x,), 2, jnp.asarray(1))
+    np.testing.assert_array_equal(nested, [4.0, 8.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 
 
 @pytest.mark.parametrize(

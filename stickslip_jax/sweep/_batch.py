@@ -230,11 +230,11 @@ class Sweep:
         On CPU devices ``chunk_size`` (the lanes) times ``SORT_GROUP_CHUNKS`` (a group's
         chunks per device), or more if a group needs it: ``P`` follows the lanes alone,
         so every sweep with the same lanes shares the compiled queue whatever its size
-        (a chunk of the queue's padding only is not computed, see
-        ``_passes._chunk_map``). On accelerators, whose default chunk is as large as
-        the memory budget allows, the chunks a group needs rounded up to a power of two
-        (at most ``SORT_GROUP_CHUNKS``), so that the queue stays within that budget's
-        order of memory.
+        (its padding's solves are not run, nor an indicator's own solves for a chunk
+        of padding only, see ``_passes._chunk_map``). On accelerators, whose default
+        chunk is as large as the memory budget allows, the chunks a group needs
+        rounded up to a power of two (at most ``SORT_GROUP_CHUNKS``), so that the
+        queue stays within that budget's order of memory.
         """
         runner = self.runners[0]
         need = math.ceil(math.ceil(group_points / runner.n_devices) / self.chunk_size)

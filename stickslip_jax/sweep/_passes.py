@@ -7,9 +7,10 @@ Two forms of the same computation (results identical, bit for bit):
   :func:`twin_queue` take a :class:`QueueBatch` of up to ``P`` points and solve them on
   ``lanes`` lanes, each lane taking the next point of the queue as soon as its solve is
   done (:func:`~stickslip_jax.numerics.queued_solves`: the solves run in segments of
-  :data:`SEGMENT_STEPS` steps and resume exactly). The cheap parts before and after the
+  :data:`SEGMENT_STEPS` steps and resume exactly). The parts before and after the
   solve (initial states, reductions, the other indicators' own computations) are
-  vmapped over consecutive chunks of ``lanes`` points, as in the chunked form;
+  vmapped as in the chunked form, over all the queue's points at once or, where they
+  hold a loop (an indicator's own solve), over one chunk of ``lanes`` points at a time;
 - **chunks** (:data:`CLASSIFY`, ``queue=False``): :func:`nominal_batch` and
   :func:`twin_batch` vmap :func:`~stickslip_jax.indicators.nominal_pass` /
   :func:`~stickslip_jax.indicators.twin_pass` over a chunk of points; a chunk's lanes
@@ -29,6 +30,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import jax.tree_util as jtu
+from jax.extend.core import subjaxprs
 from jaxtyping import Array
 
 from ..indicators import (
@@ -106,26 +108,46 @@ class QueueBatch(eqx.Module):
     steps: int = eqx.field(static=True, default=SEGMENT_STEPS)
 
 
+#: Primitives of a loop. A computation before or after the queue's solves without one
+#: (initial states, reductions) is computed for all the queue's points at once; one with
+#: a loop (an indicator's own solve) chunk by chunk, its chunks of padding skipped.
+_LOOPS: frozenset[str] = frozenset({"while", "scan"})
+
+
+def _has_loop(jaxpr) -> bool:
+    return any(eqn.primitive.name in _LOOPS for eqn in jaxpr.eqns) or any(
+        _has_loop(sub) for sub in subjaxprs(jaxpr)
+    )
+
+
 def _chunk_map(fn, args: tuple, lanes: int, n_valid):
     """``fn(*args)`` vmapped over consecutive chunks of ``lanes`` points of ``args``
-    (leading axis ``P``), one chunk at a time (the vmapped computations are those of a
-    chunk of the chunked sweep). The queue's first ``n_valid`` points are real; a chunk
-    of padding only is not computed: its outputs are zeros."""
+    (leading axis ``P``; the vmapped computations are those of a chunk of the chunked
+    sweep, so the results are too, bit for bit).
+
+    Without a loop (:data:`_LOOPS`) all the chunks at once: the map as a loop took more
+    of XLA's compile than its contents (the paper's section's first call with no
+    compilation cache 10.7 -> 9.5 s; benchmarks/RESULTS.md, section AG). With one, one
+    chunk at a time, and a chunk of padding only (the queue's first ``n_valid`` points
+    are real) is not computed: its outputs are zeros."""
     size = jtu.tree_leaves(args)[0].shape[0]
     chunks = jtu.tree_map(lambda a: a.reshape(size // lanes, lanes, *a.shape[1:]), args)
     # Traced once (``fn`` is traced once per program: tests/test_batch.py), here also
     # for the shapes of the padding's zeros.
     solved = eqx.filter_closure_convert(jax.vmap(fn), *jtu.tree_map(lambda a: a[0], chunks))
+    if not _has_loop(solved.jaxpr):
+        out = jax.vmap(solved)(*chunks)
+    else:
 
-    def padding(_):
-        return jtu.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), solved.out_struct)
+        def padding(_):
+            return jtu.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), solved.out_struct)
 
-    def chunk_of(item):
-        first, chunk = item
-        return jax.lax.cond(first < n_valid, lambda c: solved(*c), padding, chunk)
+        def chunk_of(item):
+            first, chunk = item
+            return jax.lax.cond(first < n_valid, lambda c: solved(*c), padding, chunk)
 
-    firsts = jnp.arange(0, size, lanes, dtype=jnp.int32)
-    out = jax.lax.map(chunk_of, (firsts, chunks))
+        firsts = jnp.arange(0, size, lanes, dtype=jnp.int32)
+        out = jax.lax.map(chunk_of, (firsts, chunks))
     return jtu.tree_map(lambda a: a.reshape(size, *a.shape[2:]), out)
 
 
