@@ -7,10 +7,11 @@ segment's slowest lane is done, so a lane idles (a) from its solve's end to its
 segment's end, and (b) at the end of the queue, when there is no solve left for it.
 This script replays that schedule in NumPy from the steps each solve tries, without
 JAX: the points dealt to the devices in turn (device ``d`` of ``D`` takes points
-``d, d + D, ...``), the first pass in grid order, the second sorted by the steps the
-first tried, most first (as ``sweep._batch._queued_group`` does with
-``sweep.CLASSIFY_QUEUED``; ``--twin-order accepted``: by its accepted steps, as before
-section AF). The steps tried per point come from the C reference
+``d, d + D, ...``), the first pass in grid order, the second sorted by the first's
+accepted steps plus three times its rejected steps, most first (as
+``sweep._batch._queued_group`` does with ``sweep.CLASSIFY_QUEUED``'s ``twin_cost``;
+``--twin-order tried``: by the steps it tried, as in section AF; ``accepted``: by its
+accepted steps, as before section AF). The steps tried per point come from the C reference
 (``c_reference/stickslip.c``: ``attempts_nominal`` and ``attempts_twin``), run once on
 the paper's section, or from ``--from`` (a C output file). The C reference is an
 independent implementation of the library's solver; its accepted steps differ from the
@@ -73,20 +74,25 @@ def queue(costs: np.ndarray, lanes: int, steps: int, shrink=()) -> tuple[int, in
         remaining[busy] = left
 
 
-#: The first pass's output that orders the second: the steps tried (the library) or
-#: accepted (before section AF).
-TWIN_ORDER = {"tried": "attempts_nominal", "accepted": "n_nominal"}
+#: The first pass's cost that orders the second: the accepted steps plus three times the
+#: rejected ones (the library's ``twin_cost``, section AG), the steps tried (section AF)
+#: or the accepted steps (before section AF).
+TWIN_ORDER = {
+    "cost": lambda d: d["n_nominal"] + 3 * (d["attempts_nominal"] - d["n_nominal"]),
+    "tried": lambda d: d["attempts_nominal"],
+    "accepted": lambda d: d["n_nominal"],
+}
 
 
 def passes(
-    data: dict, lanes: int, steps: int, devices: int, shrink=(), twin_order: str = "tried"
+    data: dict, lanes: int, steps: int, devices: int, shrink=(), twin_order: str = "cost"
 ) -> dict:
     """Both passes of the section on ``devices`` queues: per pass the utilisation,
     the lane-steps and the devices' spread (max / mean of their lane-steps)."""
     n = len(data["attempts_nominal"])
     orders = {
         "nominal": np.arange(n),
-        "twin": np.argsort(data[TWIN_ORDER[twin_order]], kind="stable")[::-1],
+        "twin": np.argsort(TWIN_ORDER[twin_order](data), kind="stable")[::-1],
     }
     out = {}
     for name, order in orders.items():
@@ -116,7 +122,7 @@ def main(argv=None):
     ap.add_argument("--devices", type=int, default=2)
     ap.add_argument("--layouts", default="128:64,64:128,64:64,32:64,256:64")
     ap.add_argument("--shrink", default="", help="e.g. 64,32: widths of a narrowing tail")
-    ap.add_argument("--twin-order", choices=sorted(TWIN_ORDER), default="tried")
+    ap.add_argument("--twin-order", choices=sorted(TWIN_ORDER), default="cost")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     info = C.machine_info(benchmark="queue_model")
@@ -160,7 +166,7 @@ def main(argv=None):
         )
     print(
         f"## The queue replayed on {args.devices} devices ({len(data['n_nominal'])} points, "
-        f"the twin pass sorted by the nominal steps {order})"
+        f"the twin pass sorted by the nominal solve's {order!r} order)"
     )
     print(
         C.table(

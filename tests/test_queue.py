@@ -246,17 +246,18 @@ def test_queue_keeps_lanes_busier_than_chunks():
 
 
 def test_nominal_queue_reports_the_steps_each_solve_tried():
-    # The queued sweep orders its twin pass by the steps each nominal solve tried
-    # (rejected ones too: they predict the twin's cost better than the accepted ones,
-    # benchmarks/RESULTS.md, section AF). Per point they add up to the steps the
-    # queue's own bookkeeping counted, and exceed the accepted steps where a step was
-    # rejected; the two padding points count none.
+    # The queued sweep orders its twin pass by each nominal solve's accepted steps plus
+    # three times its rejected ones (the steps tried less the accepted: they predict
+    # the twin's cost better, benchmarks/RESULTS.md, sections AF and AG). Per point the
+    # steps tried add up to the steps the queue's own bookkeeping counted, and exceed
+    # the accepted steps where a step was rejected; the two padding points count none.
     system, protocol, numerics = _setup()
     values = {k: jnp.asarray(v + v[-1:] * 2) for k, v in POINTS.items()}
     batch = QueueBatch(values, None, jnp.asarray(len(POINTS["v0"])), lanes=2)
     out, stats = nominal_queue(batch, system, protocol, numerics)
     tried, accepted = np.asarray(out["steps_tried"]), np.asarray(out["n_steps"])
-    assert CLASSIFY_QUEUED.order_by == "steps_tried"
+    assert CLASSIFY_QUEUED.order_by == "twin_cost"
+    np.testing.assert_array_equal(out["twin_cost"], accepted + 3 * (tried - accepted))
     assert tried.sum() == int(stats["used_steps"])
     assert (tried[6:] == 0).all()
     assert (tried[:6] >= accepted[:6]).all() and (tried[:6] > accepted[:6]).any()

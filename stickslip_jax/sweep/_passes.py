@@ -179,7 +179,8 @@ def nominal_queue(batch: QueueBatch, template, protocol, numerics) -> tuple[dict
     """``nominal_pass`` of every point of ``batch``, its solves queued on
     ``batch.lanes`` lanes; returns ``(outputs, stats)``, ``stats`` the lane steps
     computed and used (``lane_steps``, ``used_steps``). ``outputs`` also holds
-    ``steps_tried``, the steps the solve tried (accepted and rejected), by which
+    ``steps_tried``, the steps the solve tried (accepted and rejected), and
+    ``twin_cost``, the accepted steps plus three times the rejected ones, by which
     :data:`CLASSIFY_QUEUED` orders the twin pass."""
     monitor = nominal_monitor(numerics)
 
@@ -193,7 +194,8 @@ def nominal_queue(batch: QueueBatch, template, protocol, numerics) -> tuple[dict
     def finish(v, state):
         system = with_parameters(template, v)
         out = nominal_outputs(system, protocol, numerics, finish_segments(state))
-        return {**out, "steps_tried": state.steps}
+        rejected = state.steps - state.accepted
+        return {**out, "steps_tried": state.steps, "twin_cost": state.accepted + 3 * rejected}
 
     out = _chunk_map(finish, (batch.values, states), batch.lanes, batch.n_valid)
     return out, stats
@@ -251,12 +253,17 @@ def twin_batch(inputs: tuple[dict, dict], template, protocol, numerics) -> dict:
 
 
 #: ``classify_grid``'s sweep: :func:`nominal_queue`, then :func:`twin_queue` ordered by
-#: the steps the nominal solve tried, the most first. Those predict the twin solve's
-#: steps better than the accepted steps do (correlation 0.985 against 0.922 on the
-#: paper's section, the C reference's counts), so each queue's tail is shorter: the twin
-#: pass's lane utilisation 0.968 -> 0.976 on that section (benchmarks/RESULTS.md,
-#: section AF). Same results as ``classify_point`` vmapped, in any order.
-CLASSIFY_QUEUED = TwoPassBatch(nominal_queue, twin_queue, "steps_tried", queued=True)
+#: ``twin_cost``, the most first: the nominal solve's accepted steps plus three times its
+#: rejected steps. The rejections are where the solve meets a non-smooth event (a stick
+#: or a slip: 42 % of the steps tried at the median point of the paper's section), and
+#: the twin's two copies meet theirs apart. On that section the twin solve's steps tried
+#: fit 0.63 x accepted + 2.12 x rejected + 525 (the C reference's counts; correlation
+#: 0.993 with ``twin_cost``, 0.985 with the steps tried, 0.922 with the accepted steps),
+#: so each queue's tail is shorter: the twin pass's lane utilisation 0.977 -> 0.988, its
+#: lane-steps 1.1 % fewer (the queue's own counts; benchmarks/RESULTS.md, section AG). A
+#: solve that rejects no step is ordered by its accepted steps. Same results as
+#: ``classify_point`` vmapped, in any order.
+CLASSIFY_QUEUED = TwoPassBatch(nominal_queue, twin_queue, "twin_cost", queued=True)
 
 #: The same sweep in chunks (:func:`nominal_batch`, :func:`twin_batch`): with
 #: ``queue=False``, and for a twin solve sampled at given times.
