@@ -126,10 +126,10 @@ def _chunk_map(fn, args: tuple, lanes: int, n_valid):
     sweep, so the results are too, bit for bit).
 
     Without a loop (:data:`_LOOPS`) all the chunks at once: the map as a loop took more
-    of XLA's compile than its contents (the paper's section's first call with no
-    compilation cache 10.7 -> 9.5 s; benchmarks/RESULTS.md, section AG). With one, one
-    chunk at a time, and a chunk of padding only (the queue's first ``n_valid`` points
-    are real) is not computed: its outputs are zeros."""
+    of XLA's compile than its contents (the paper's section's cold first call, median
+    10.26 -> 9.50 s; benchmarks/RESULTS.md, section AG). With one, one chunk at a time,
+    and a chunk of padding only (the queue's first ``n_valid`` points are real) is not
+    computed: its outputs are zeros."""
     size = jtu.tree_leaves(args)[0].shape[0]
     chunks = jtu.tree_map(lambda a: a.reshape(size // lanes, lanes, *a.shape[1:]), args)
     # Traced once (``fn`` is traced once per program: tests/test_batch.py), here also
