@@ -14,9 +14,9 @@ per local device: first :func:`~stickslip_jax.indicators.nominal_pass` of every 
 then :func:`~stickslip_jax.indicators.twin_pass` over the same points **sorted by the
 nominal solve's step count** (the twin solve's cost follows the nominal one's). By
 default (:data:`~stickslip_jax.sweep.CLASSIFY_QUEUED`) each pass is one queue of solves
-per device, the twin queue most expensive first by the steps the nominal solve tried
-(correlation 0.985 with the twin's on the paper's section; ``_passes.py``;
-:func:`_queued_group`),
+per device, the twin queue most expensive first by the nominal solve's ``twin_cost``
+(its accepted steps plus three times its rejected ones: correlation 0.993 with the
+twin's steps on the paper's section; ``_passes.py``; :func:`_queued_group`),
 and all devices run one program (``_devices.sharded_call``). With ``queue=False``
 (:data:`~stickslip_jax.sweep.CLASSIFY`) the passes run chunk by chunk: a vmapped
 adaptive solve steps every lane until the slowest one finishes, and sorted chunks waste
