@@ -109,8 +109,9 @@ def exact_errors(a, b, k: int) -> list[dict]:
     from stickslip_jax import testing as reference
 
     regular = ((a.chaotic == 0).all("oscillator") & (b.chaotic == 0).all("oscillator")).values
-    moved = np.abs(b.amplitude.values / a.amplitude.values - 1).max(-1)
-    moved = np.where(regular, moved, -1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        moved = np.abs(b.amplitude.values / a.amplitude.values - 1).max(-1)
+    moved = np.where(regular & np.isfinite(moved), moved, -1.0)
     rows = []
     for flat in np.argsort(moved.ravel())[::-1][:k]:
         i, j = np.unravel_index(flat, moved.shape)
