@@ -88,19 +88,16 @@ def measure(variant: str, steady: int) -> dict:
 
 
 def differences(a, b) -> dict[str, int]:
-    return {
-        name: int(
-            np.sum(
-                ~(
-                    (a[name].values == b[name].values)
-                    | (np.isnan(a[name].values) & np.isnan(b[name].values))
-                )
-            )
-        )
-        if a[name].dtype.kind == "f"
-        else int(np.sum(a[name].values != b[name].values))
-        for name in a.data_vars
-    }
+    """Values of each Dataset variable that differ between ``a`` and ``b`` (NaN equal
+    to NaN)."""
+    out = {}
+    for name in a.data_vars:
+        x, y = a[name].values, b[name].values
+        differ = x != y
+        if x.dtype.kind == "f":
+            differ &= ~(np.isnan(x) & np.isnan(y))
+        out[name] = int(differ.sum())
+    return out
 
 
 def exact_errors(a, b, k: int) -> list[dict]:
