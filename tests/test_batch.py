@@ -192,3 +192,32 @@ def test_progress_counts_both_passes(monkeypatch):
     # Chunks of 5 and 1: the first pass counts int(0.4 * 5) = 2 points, the second the
     # remaining 4 when its last chunk is done.
     assert bar.calls == [2, 4]
+
+
+def _chunked(indicators, chunk_size):
+    chain = ss.models.SpringBlockChain(3, friction=ss.models.InverseVelocity(static=1.0))
+    return ss.classify_grid(
+        chain,
+        v0=np.array([0.2, 0.3, 0.5, 0.7, 0.9]),
+        protocol=ss.Protocol(t_end=40.0, t_transient=20.0),
+        indicators=indicators,
+        execution=ss.Execution(chunk_size=chunk_size),
+    )
+
+
+def test_the_zero_one_test_is_independent_of_the_chunk_size():
+    # Bit for bit (its FFT and sums rounded differently with the chunk's width, by up
+    # to 2e-15, on this chain).
+    indicators = ("twin", ss.ZeroOneTest(samples=100))
+    one, three = _chunked(indicators, 1), _chunked(indicators, 3)
+    for name in ("zero_one", "zero_one_status", "divergence"):
+        np.testing.assert_array_equal(one[name].values, three[name].values, err_msg=name)
+
+
+@pytest.mark.slow
+def test_every_indicator_is_independent_of_the_chunk_size():
+    indicators = ("twin", ss.ZeroOneTest(samples=100), "maxima", "orbit", "lyapunov")
+    one, three = _chunked(indicators, 1), _chunked(indicators, 3)
+    assert set(one.data_vars) >= {"zero_one", "orbit_divergence", "lyapunov", "period"}
+    for name in one.data_vars:
+        np.testing.assert_array_equal(one[name].values, three[name].values, err_msg=name)

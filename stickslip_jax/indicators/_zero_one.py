@@ -71,6 +71,33 @@ def zero_one_test(
     return jnp.clip(jnp.median(jax.vmap(k_of)(c)), 0, 1)
 
 
+def _point_by_point(fn):
+    """``fn`` whose ``vmap`` is a loop over the batch (``lax.map``): each series is then
+    computed by the same program whatever batch it is in.
+
+    Under a plain ``vmap`` XLA compiles the test for the batch's width, and its FFT's
+    vectorised and scalar paths and its reductions round differently from one width to
+    another: ``K`` moved by up to 2e-15 with the sweep's chunk size."""
+    f = jax.custom_batching.custom_vmap(fn)
+
+    @f.def_vmap
+    def rule(axis_size, in_batched, *args):
+        mapped = [a for a, batched in zip(args, in_batched, strict=True) if batched]
+
+        def one(xs):
+            it = iter(xs)
+            return f(*(next(it) if b else a for a, b in zip(args, in_batched, strict=True)))
+
+        return jax.lax.map(one, mapped), True
+
+    return f
+
+
+def _zero_one_per_oscillator(x: Float[Array, "N n"], cs: Float[Array, " nc"]) -> Array:
+    """:func:`zero_one_test` of each column of ``x``."""
+    return jax.vmap(lambda phi: zero_one_test(phi, cs), in_axes=1)(x)
+
+
 def zero_one_frequencies(n_c: int, seed: int, dtype) -> Array:
     """``n_c`` frequencies drawn uniformly in ``(pi/5, 4 pi/5)`` (deterministic)."""
     rng = np.random.default_rng(seed)
@@ -187,5 +214,5 @@ class ZeroOneTest(AbstractIndicator):
         )
         x = out.ys["q"][:, 0, 0::2]
         cs = zero_one_frequencies(self.n_c, self.seed, dtype)
-        k = jax.vmap(lambda phi: zero_one_test(phi, cs), in_axes=1)(x)
+        k = _point_by_point(_zero_one_per_oscillator)(x, cs)
         return {"zero_one": jnp.where(out.status != 0, jnp.nan, k), "zero_one_status": out.status}
