@@ -552,6 +552,32 @@ def test_agreement_confusion_matrices():
     assert d["pairs"]["twin vs orbit"]["confusion"] == [[2, 0], [1, 2]]
 
 
+def test_agreement_with_the_ensemble_and_extra_dimensions():
+    # The ensemble's verdict per oscillator (0 regular, 1 uncertain, 2 chaotic); either
+    # oscillator: points (1,10) (1,20) (2,10) (2,20) (3,10) -> chaotic, uncertain,
+    # regular, uncertain, chaotic. Its pairs leave out the two uncertain points. A
+    # variable with a dimension of its own (the maxima indicator's ``maximum``) is not a
+    # point dimension.
+    verdict = np.array([[[2, 0], [1, 0]], [[0, 0], [0, 1]], [[2, 1], [0, 0]]], dtype=np.int8)
+    ds = synthetic_dataset().assign(
+        chaos_verdict=(("v0", "T01", "oscillator"), verdict),
+        ensemble_status=(("v0", "T01"), np.zeros((3, 2), np.int8)),
+        maxima=(("v0", "T01", "oscillator", "maximum"), np.zeros((3, 2, 2, 7))),
+    )
+    agr = ss.indicator_agreement(ds)
+    assert agr.indicators == (*ALL, "ensemble")
+    assert (agr.n_points, agr.n_excluded) == (5, 1)
+    assert agr.uncertain == {"ensemble": 2}
+    assert agr.chaotic["ensemble"] == 2
+    # twin 0 1 1 0 1 -> on (1,10) (2,10) (3,10): 0 1 1 against ensemble 1 0 1.
+    np.testing.assert_array_equal(agr.confusion["twin", "ensemble"], [[0, 1], [1, 1]])
+    np.testing.assert_array_equal(agr.confusion["twin", "orbit"], [[2, 0], [1, 2]])
+    assert "ensemble: 2 uncertain points" in agr.table()
+    assert agr.to_dict()["uncertain"] == {"ensemble": 2}
+    agr1 = ss.indicator_agreement(ds, oscillator=1)  # 2 1 0 0 2: (1,20) uncertain
+    assert (agr1.uncertain, agr1.chaotic["ensemble"]) == ({"ensemble": 1}, 2)
+
+
 def test_agreement_options():
     ds = synthetic_dataset()
     # Oscillator 1 only: twin 0 1 0 0 1, orbit 0 0 0 0 1.

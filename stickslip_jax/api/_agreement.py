@@ -32,13 +32,16 @@ DEFAULT_LYAPUNOV_THRESHOLD: float = 0.01
 #: and near 1 for chaotic motion).
 DEFAULT_ZERO_ONE_THRESHOLD: float = 0.5
 
-_ORDER = ("twin", "lyapunov", "orbit", "zero_one")
+_ORDER = ("twin", "lyapunov", "orbit", "zero_one", "ensemble")
 _VARIABLE = {
     "twin": "chaotic",
     "lyapunov": "lyapunov",
     "orbit": "orbit_chaotic",
     "zero_one": "zero_one",
+    "ensemble": "chaos_verdict",
 }
+#: ``chaos_verdict`` codes (``indicators.VERDICT_MEANINGS``).
+_UNCERTAIN, _CHAOTIC = 1, 2
 
 
 @dataclass(frozen=True)
@@ -48,8 +51,10 @@ class Agreement:
     **Attributes:**
 
     - ``indicators``: the indicators compared, in the order
-      ``twin, lyapunov, orbit, zero_one``.
+      ``twin, lyapunov, orbit, zero_one, ensemble``.
     - ``n_points``: points compared (no failed solve); ``n_excluded``: failed points.
+      A pair with ``ensemble`` compares the points where its verdict is not
+      ``uncertain`` (``uncertain["ensemble"]`` of the ``n_points`` are left out).
     - ``reduction``: how per-oscillator verdicts become one per point:
       ``"either oscillator"``
       (chaotic if either oscillator is) or ``"oscillator 1"`` / ``"oscillator 2"``.
@@ -60,6 +65,8 @@ class Agreement:
       [only a chaotic, both chaotic]]``.
     - ``fraction_agreeing``: per pair, the fraction of points with the same verdict.
     - ``kappa``: per pair, Cohen's kappa (agreement beyond chance; NaN when undefined).
+    - ``uncertain``: per indicator with a third verdict (``ensemble``), its points
+      ``uncertain`` among the ``n_points``.
     """
 
     indicators: tuple[str, ...]
@@ -71,6 +78,7 @@ class Agreement:
     confusion: dict[tuple[str, str], np.ndarray] = field(repr=False)
     fraction_agreeing: dict[tuple[str, str], float]
     kappa: dict[tuple[str, str], float]
+    uncertain: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """Plain, JSON-friendly data (pairs as ``"a vs b"`` keys, lists for arrays)."""
@@ -81,6 +89,7 @@ class Agreement:
             "reduction": self.reduction,
             "thresholds": dict(self.thresholds),
             "chaotic": dict(self.chaotic),
+            "uncertain": dict(self.uncertain),
             "pairs": {
                 f"{a} vs {b}": {
                     "confusion": self.confusion[a, b].tolist(),
@@ -104,6 +113,9 @@ class Agreement:
                 f"{k} {c} ({100 * c / n:.0f}%)" if n else f"{k} {c}"
                 for k, c in self.chaotic.items()
             ),
+        ]
+        lines += [
+            f"{k}: {c} uncertain points, left out of its pairs" for k, c in self.uncertain.items()
         ]
         if self.confusion:
             head = (
@@ -141,11 +153,15 @@ def indicator_agreement(
     """Tabulate how the chaos indicators of a ``classify_grid`` Dataset agree.
 
     Verdicts: ``twin``: ``chaotic``; ``lyapunov``: ``lyapunov > lyapunov_threshold``
-    [1/s]; ``orbit``: ``orbit_chaotic``; ``zero_one``: ``zero_one > zero_one_threshold``.
-    Every indicator whose variable is in ``ds`` is compared with every other one; only
-    points with ``status == 0`` (and ``lyapunov_status == 0``, ``zero_one_status == 0``
-    where those indicators are compared) count. Per-oscillator verdicts are combined with "either
-    oscillator" (``oscillator=None``) or taken for one ``oscillator`` (1 .. n).
+    [1/s]; ``orbit``: ``orbit_chaotic``; ``zero_one``: ``zero_one > zero_one_threshold``;
+    ``ensemble``: ``chaos_verdict == chaotic`` (its ``uncertain`` points are left out of
+    its pairs). Every indicator whose variable is in ``ds`` is compared with every other
+    one; only points with ``status == 0`` (and ``lyapunov_status == 0``,
+    ``zero_one_status == 0``, ``ensemble_status == 0`` where those indicators are
+    compared) count. The points are those of the swept dimensions (``status``'s); other
+    dimensions (``maximum`` of the ``maxima`` indicator) are not looked at.
+    Per-oscillator verdicts are combined with "either oscillator" (``oscillator=None``)
+    or taken for one ``oscillator`` (1 .. n).
 
     Returns an :class:`Agreement`; ``print(result)`` shows the table.
 
@@ -177,7 +193,10 @@ def indicator_agreement(
             f"{', '.join(_VARIABLE.values())}); is it a classify_grid Dataset?"
         )
 
-    point_dims = [d for d in ds.dims if d != "oscillator"]
+    point_dims = []
+    for name in (*(_VARIABLE[k] for k in present), "status"):
+        if name in ds:
+            point_dims += [d for d in ds[name].dims if d != "oscillator" and d not in point_dims]
 
     def flat(da: xr.DataArray) -> np.ndarray:
         if "oscillator" in da.dims:
@@ -185,16 +204,21 @@ def indicator_agreement(
         da = da.transpose(*[d for d in point_dims if d in da.dims])
         return np.broadcast_to(np.asarray(da.values), [ds.sizes[d] for d in point_dims]).ravel()
 
-    verdicts = {}
+    verdicts, undecided = {}, {}
     for k in present:
         var = ds[_VARIABLE[k]]
         if k == "lyapunov":
             var = var > lyapunov_threshold
         elif k == "zero_one":
             var = var > zero_one_threshold
+        elif k == "ensemble":
+            undecided[k] = flat(var == _UNCERTAIN).astype(bool)
+            var = var == _CHAOTIC
         else:
             var = var != 0
         verdicts[k] = flat(var).astype(bool)
+    # Either oscillator: chaotic if one is; else uncertain if one is.
+    undecided = {k: u & ~verdicts[k] for k, u in undecided.items()}
     ok = np.ones_like(next(iter(verdicts.values())), dtype=bool)
     for name in ("status", *(f"{k}_status" for k in present)):
         if name in ds:
@@ -202,7 +226,11 @@ def indicator_agreement(
 
     confusion, agree, kappa = {}, {}, {}
     for a, b in itertools.combinations(present, 2):
-        va, vb = verdicts[a][ok], verdicts[b][ok]
+        keep = ok.copy()
+        for k in (a, b):
+            if k in undecided:
+                keep &= ~undecided[k]
+        va, vb = verdicts[a][keep], verdicts[b][keep]
         m = np.array(
             [[np.sum(~va & ~vb), np.sum(~va & vb)], [np.sum(va & ~vb), np.sum(va & vb)]],
             dtype=np.int64,
@@ -225,4 +253,5 @@ def indicator_agreement(
         confusion=confusion,
         fraction_agreeing=agree,
         kappa=kappa,
+        uncertain={k: int(u[ok].sum()) for k, u in undecided.items()},
     )
