@@ -207,6 +207,63 @@ def test_users_law_and_system():
         ss.classify_grid(np.array([1.0, 2.0]))
 
 
+class _OneForce(_Pendulums):
+    def applied_forces(self, t, x, v):
+        return -self.k * x[0]  # one force, not one per mass
+
+
+class _OneMass(_Pendulums):
+    def masses(self):
+        return jnp.asarray(1.0)
+
+
+class _ListMasses(_Pendulums):
+    def masses(self):
+        return [1.0] * self.count
+
+
+class _Laws(_Pendulums):
+    laws: tuple = (_Linear(),)
+
+    def friction(self):
+        return self.laws
+
+
+class _Stiff(models.SingleMassBelt):
+    """A built-in system with a parameter added, but not its ``__init__``."""
+
+    parameter_info: ClassVar = {
+        **models.SingleMassBelt.parameter_info,
+        "k3": models.ParameterInfo("cubic stiffness", "N m-3"),
+    }
+    k3: float = 0.5
+
+
+def test_a_users_system_with_wrong_shapes_is_refused():
+    # Broadcast silently or failed deep inside JAX before: refused up front, naming
+    # the method, by every function that takes a system.
+    v0 = np.array([0.3, 0.5])
+    cases = [
+        (_OneForce(count=2), ValueError, r"applied_forces\(\) must return shape \(2,\)"),
+        (_OneMass(count=2), ValueError, r"masses\(\) must return shape \(2,\)"),
+        (_ListMasses(count=2), TypeError, r"masses\(\) must return one array"),
+        (_Laws(count=2), TypeError, "tuple of n = 2 of them, got a tuple of 1"),
+        (_Laws(count=2, laws=(_Linear(),) * 3), TypeError, "got a tuple of 3"),
+        (_Laws(count=2, laws=(_Linear(), 1.0)), TypeError, "holding 1.0"),
+    ]
+    for system, error, match in cases:
+        with pytest.raises(error, match=match):
+            ss.classify_grid(system, v0=v0)
+        with pytest.raises(error, match=match):
+            ss.simulate(system, t_end=1.0)
+        with pytest.raises(error, match=match):
+            ss.sensitivity_map(v0, system=system)
+    ok = _Laws(count=2, laws=(_Linear(), _Linear(mu=0.5)))  # a tuple of n is fine
+    assert ss.simulate(ok, t_end=1.0).sizes["oscillator"] == 2
+    with pytest.raises(TypeError, match=r"did not set the parameter field\(s\) \['k3'\]"):
+        _Stiff()
+
+
 def test_frictionless_system_matches_modal_solution():
     # T01 = T02 = 0: a linear undamped system, solved exactly by the matrix exponential.
     m1, m2, k1, k2 = 4.0, 3.0, 11.77, 7.85

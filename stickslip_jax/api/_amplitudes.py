@@ -251,7 +251,7 @@ def amplitudes(
     >>> jax.config.update("jax_enable_x64", True)
     >>> dA_dv0 = jax.jacrev(lambda v: ss.amplitudes(v, 30.0, 19.62))(2.5)  # ~(0.241, -0.064)
     """
-    system = system_argument(system, "amplitudes")
+    system = system_argument(system, "amplitudes", positional=False)
     bound = bind_parameters("amplitudes", system, values, parameters)
     check_point_values(system, bound)
     cfg = make_config(

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..models import AbstractBeltSystem, TwoMassBelt
+from ..models._base import check_shapes
 from ..models._parameters import check_parameter_values, is_concrete
 from ..numerics import Numerics, Protocol
 
@@ -42,7 +43,7 @@ class Execution(eqx.Module):
       similar sizes share their compilation). A given ``chunk_size`` is capped at the
       grid's number of points, or at 8 for a grid of fewer points: a grid of 2 points
       in chunks of 4 runs 4 lanes, and shares the compiled programs of larger grids in
-      chunks of 4.
+      chunks of 4. A store being resumed keeps its own chunk size when none is given.
     - ``memory_budget = 2**30``: bytes per device for the default chunk size.
     - ``process_index``, ``process_count``, ``wait``: split a sweep between processes
       sharing a ``store`` (see :func:`~stickslip_jax.classify_grid`).
@@ -111,16 +112,21 @@ _OPTION_KEYS: dict[str, tuple[str, ...]] = {
 _CLASSES = {"protocol": Protocol, "numerics": Numerics, "execution": Execution}
 
 
-def system_argument(system, function: str) -> AbstractBeltSystem:
-    """The system argument: ``None`` is the paper's; anything else must be a system."""
+def system_argument(system, function: str, *, positional: bool = True) -> AbstractBeltSystem:
+    """The system argument: ``None`` is the paper's; anything else must be a system
+    whose methods return the shapes the solvers expect (:func:`models._base.check_shapes`).
+    ``positional``: whether ``function`` takes it first and positionally (for the
+    message)."""
     if system is None:
         return TwoMassBelt()
     if not isinstance(system, AbstractBeltSystem):
+        where = "the first positional argument" if positional else "`system`"
         raise TypeError(
-            f"{function}(): the first positional argument is the system, a "
+            f"{function}(): {where} is the system, a "
             f"stickslip_jax.models.AbstractBeltSystem (e.g. models.TwoMassBelt()), got "
             f"{system!r}. Give parameter values by name, e.g. {function}(v0=[1.0, 2.0])."
         )
+    check_shapes(system)
     return system
 
 

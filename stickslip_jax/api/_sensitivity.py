@@ -117,7 +117,7 @@ def sensitivity_map(
     ``ds.d_amplitude_d_v0.sel(oscillator=1).plot(x="v0", y="T01")``.
     """
     explicit = system is not None
-    system = system_argument(system, "sensitivity_map")
+    system = system_argument(system, "sensitivity_map", positional=False)
     names = system.parameters()
     wrt_t = (wrt,) if isinstance(wrt, str) else tuple(wrt)
     if not wrt_t or any(w not in names for w in wrt_t) or len(set(wrt_t)) != len(wrt_t):

@@ -26,6 +26,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import jax.tree_util as jtu
 import numpy as np
@@ -33,7 +34,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._parameters import Parameter, ParameterInfo, is_concrete
 
-__all__ = ["AbstractBeltSystem", "AbstractForce", "AbstractFriction", "per_mass"]
+__all__ = ["AbstractBeltSystem", "AbstractForce", "AbstractFriction", "check_shapes", "per_mass"]
 
 
 def _check_fields(obj, info: Mapping[str, ParameterInfo]) -> None:
@@ -43,6 +44,14 @@ def _check_fields(obj, info: Mapping[str, ParameterInfo]) -> None:
     missing = [k for k in info if k not in fields]
     if missing:
         raise TypeError(f"{owner}.parameter_info names {missing}, which are not fields.")
+    unset = [k for k in info if k not in vars(obj)]
+    if unset:
+        raise TypeError(
+            f"{owner}: its `__init__` did not set the parameter field(s) {unset} (an "
+            "`__init__` inherited from a built-in class sets that class's fields only). "
+            "Write an `__init__` that sets every field, or subclass the abstract base "
+            "class (e.g. models.AbstractBeltSystem) instead of a built-in one."
+        )
     for name, spec in info.items():
         value = getattr(obj, name)
         items = value if isinstance(value, tuple) else (value,)
@@ -317,3 +326,59 @@ class AbstractBeltSystem(eqx.Module):
             for k, v in parameter_values(self).items()
         }
         return {"class": type(self).__name__, "n": int(self.n), "parameters": values}
+
+
+def check_shapes(system: AbstractBeltSystem) -> None:
+    """Check, before anything is traced, that ``system``'s methods return what the
+    solvers expect: ``n`` a positive int; ``belt_velocity()`` a scalar; ``masses()``
+    and ``applied_forces(t, x, x')`` arrays of shape ``(n,)``; ``friction()`` one
+    :class:`AbstractFriction` or a tuple of ``n``; ``initial_state()`` ``2 n`` numbers.
+
+    A wrong shape would otherwise be broadcast silently (one force for every mass) or
+    fail deep inside JAX. Raises ``TypeError`` or ``ValueError`` naming the method."""
+    owner = type(system).__name__
+    n = system.n
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+        raise TypeError(f"{owner}.n must be a positive int (the number of masses), got {n!r}.")
+    laws = system.friction()
+    if isinstance(laws, tuple):
+        bad = [law for law in laws if not isinstance(law, AbstractFriction)]
+        if bad or len(laws) != n:
+            raise TypeError(
+                f"{owner}.friction() must return one models.AbstractFriction or a tuple of "
+                f"n = {n} of them, got a tuple of {len(laws)}"
+                + (f" holding {bad[0]!r}" if bad else "")
+                + "."
+            )
+    elif not isinstance(laws, AbstractFriction):
+        raise TypeError(
+            f"{owner}.friction() must return one models.AbstractFriction or a tuple of "
+            f"n = {n} of them, got {laws!r}."
+        )
+    y0 = system.initial_state()
+    if np.shape(y0) != (2 * n,):
+        raise ValueError(
+            f"{owner}.initial_state() must give 2 n = {2 * n} numbers, got shape {np.shape(y0)}."
+        )
+    zeros = jnp.zeros((n,), jnp.asarray(0.0).dtype)
+
+    def shape_of(method: str, *args) -> tuple[int, ...]:
+        out = jax.eval_shape(lambda: getattr(system, method)(*args))
+        if not isinstance(out, jax.ShapeDtypeStruct):
+            raise TypeError(
+                f"{owner}.{method}() must return one array, got {jtu.tree_structure(out)}; "
+                "wrap a list of values in jnp.stack or jnp.array."
+            )
+        return out.shape
+
+    for method, args, want in (
+        ("belt_velocity", (), ()),
+        ("masses", (), (n,)),
+        ("applied_forces", (zeros[0], zeros, zeros), (n,)),
+        ("friction_forces", (zeros, zeros), (n,)),
+    ):
+        got = shape_of(method, *args)
+        if got != want:
+            raise ValueError(
+                f"{owner}.{method}() must return shape {want} (n = {n} masses), got shape {got}."
+            )
