@@ -15,6 +15,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 import xarray as xr
@@ -22,7 +23,7 @@ import xarray as xr
 import stickslip_jax as ss
 import stickslip_jax.io._files as files_module
 import stickslip_jax.io._store as store_module
-from stickslip_jax.sweep import Progress
+from stickslip_jax.sweep import Progress, chunk_size_for
 
 # 8 points in 4 chunks of 2; short protocol so every test is quick.
 KW = {
@@ -44,11 +45,14 @@ def reference():
 
 
 def same(a: xr.Dataset, b: xr.Dataset) -> None:
-    """Identical values, coordinates and attributes, except ``history``."""
+    """Identical values, dtypes, coordinates and attributes, except ``history``."""
     a, b = a.copy(), b.copy()
     a.attrs.pop("history")
     b.attrs.pop("history")
     xr.testing.assert_identical(a, b)
+    assert {k: v.dtype for k, v in a.variables.items()} == {
+        k: v.dtype for k, v in b.variables.items()
+    }
 
 
 def computed_chunks(text: str) -> int:
@@ -223,15 +227,32 @@ def test_truncated_files_give_clear_errors(tmp_path, reference, caplog):
     with pytest.raises(ss.StoreError, match=r"chunk-000001\.nc.*delete this file") as info:
         ss.classify_grid(**KW, store=path)
     assert isinstance(info.value, ValueError)
-    with pytest.raises(ss.StoreError, match=r"chunk-000001\.nc"):
-        ss.store_status(path)
+    # The status tool reports it: damaged, not done, never used.
+    status = ss.store_status(path)
+    assert status.damaged == (1,) and status.delete_to_repair == (victim,)
+    assert status.done == (0, 2, 3) and status.missing == (1,) and not status.complete
+    assert status.points_done == 6
+    assert sum(status.status_counts.values()) == 6
+    # Two damaged files: one message names both, and so does every reader.
+    second = path / "chunk-000003.nc"
+    second.write_bytes(second.read_bytes()[:100])
+    files = chunk_files(path)
+    both = r"2 chunk files .*chunk-000001\.nc.*chunk-000003\.nc.*delete these files"
+    with pytest.raises(ss.StoreError, match=both) as info:
+        ss.classify_grid(**KW, store=path)
+    assert info.value.delete_to_repair == (victim, second)  # for a script
+    with pytest.raises(ss.StoreError, match=both):
+        ss.combine_store(path)
+    status = ss.store_status(path)
+    assert status.damaged == (1, 3) and status.delete_to_repair == (victim, second)
     assert chunk_files(path) == files  # detected, not deleted or overwritten
 
-    # Deleting the damaged file recomputes that chunk only.
-    victim.unlink()
+    # Deleting the damaged files recomputes those chunks only.
+    for name in status.delete_to_repair:
+        name.unlink()
     caplog.clear()
     same(ss.classify_grid(**KW, store=path), reference)
-    assert computed_chunks(caplog.text) == 1
+    assert computed_chunks(caplog.text) == 2
 
     # A chunk file of another store is detected by its fingerprint.
     other = tmp_path / "other"
@@ -245,6 +266,46 @@ def test_truncated_files_give_clear_errors(tmp_path, reference, caplog):
     manifest.write_text(manifest.read_text()[:100])
     with pytest.raises(ss.StoreError, match=r"manifest.*unreadable"):
         ss.classify_grid(**KW, store=path)
+
+
+# 12 points and the default chunk size: 8 on two or more devices, 16 on one.
+KW12 = {
+    "v0": [0.6, 1.0, 2.5],
+    "T01": [0.5, 10.0, 20.0, 30.0],
+    "T02": 19.62,
+    "t_end": 20.0,
+    "t_transient": 10.0,
+}
+
+
+@pytest.mark.parametrize("kind", ["folder", "zarr"])
+def test_a_store_resumes_with_its_own_chunk_size(tmp_path, caplog, kind):
+    """A store written with the default chunk size resumes where the default differs
+    (one device, as on a machine with fewer cores: a login node, another job of an
+    array) with the store's chunk size and the same results bit for bit; an explicit
+    other ``chunk_size`` is still refused."""
+    if len(jax.local_devices()) < 2:
+        pytest.skip("needs two devices (the default chunk size then differs on one)")
+    if kind == "zarr":
+        pytest.importorskip("zarr")
+    caplog.set_level(logging.INFO, logger="stickslip_jax")
+    path = tmp_path / ("sweep.zarr" if kind == "zarr" else "sweep")
+    with pytest.raises(ss.StoreIncompleteError):  # half of it, on all devices
+        ss.classify_grid(**KW12, store=path, process_index=0, process_count=2, wait=0)
+    status = ss.store_status(path)
+    assert status.chunk_size == 8 and status.done == (0,) and status.missing == (1,)
+    with jax.default_device(jax.local_devices()[0]):  # one device from here on
+        assert chunk_size_for(12, None, 2**30) == 16  # the default here
+        with pytest.raises(ss.StoreError, match=r"layout\.chunk_size: 8 -> 4.*chunk_size=8"):
+            ss.classify_grid(**KW12, chunk_size=4, store=path)
+        caplog.clear()
+        resumed = ss.classify_grid(**KW12, store=path)
+    assert "resuming with its chunk_size=8 (the default here would be 16)" in caplog.text
+    assert computed_chunks(caplog.text) == 1 and resumed.attrs["chunk_size"] == 8
+    reference = ss.classify_grid(**KW12)  # no store, all devices
+    assert reference.attrs["chunk_size"] == 8
+    same(resumed, reference)
+    same(ss.combine_store(path), reference)
 
 
 def test_read_only_directory(tmp_path, reference, caplog, monkeypatch):

@@ -8,6 +8,7 @@ import logging
 import os
 import re
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -39,11 +40,25 @@ def reference():
 
 
 def same(a: xr.Dataset, b: xr.Dataset) -> None:
-    """Identical values, coordinates and attributes, except ``history``."""
+    """Identical values, dtypes, coordinates and attributes, except ``history``."""
     a, b = a.copy(), b.copy()
     a.attrs.pop("history")
     b.attrs.pop("history")
     xr.testing.assert_identical(a, b)
+    assert {k: v.dtype for k, v in a.variables.items()} == {
+        k: v.dtype for k, v in b.variables.items()
+    }
+
+
+def same_opened(lazy: xr.Dataset, reference: xr.Dataset) -> None:
+    """``xr.open_zarr`` of a complete store holds the reference's values: its integer
+    variables read as floats (xarray masks their fill value, -1), without a NaN."""
+    lazy = lazy.load().copy()
+    for name, var in reference.data_vars.items():
+        if var.dtype.kind == "i":
+            assert lazy[name].dtype.kind == "f" and not lazy[name].isnull().any(), name
+            lazy[name] = lazy[name].astype(var.dtype)
+    same(lazy, reference)
 
 
 def computed(text: str) -> int:
@@ -70,7 +85,9 @@ def test_block_shape_and_kind():
     assert block_shape((10,), 128) == (10,)
     assert block_shape((), 128) == ()
     assert is_zarr_path("a/sweep.zarr") and is_zarr_path("sweep.zarr/")
+    assert is_zarr_path("a/sweep.ZARR") and is_zarr_path(Path("b.Zarr/"))
     assert not is_zarr_path("sweep") and not is_zarr_path(None)
+    assert not is_zarr_path("sweep.zarr.nc")
 
 
 def test_zarr_store_streams_resumes_and_reads_lazily(tmp_path, reference, caplog):
@@ -84,7 +101,10 @@ def test_zarr_store_streams_resumes_and_reads_lazily(tmp_path, reference, caplog
         # Zarr chunks are the blocks (trailing dims whole): writers never share one.
         assert lazy.divergence.encoding["chunks"] == (1, 2, 2)
         assert lazy.status.encoding["chunks"] == (1, 2)
-        same(lazy.load(), reference)
+        same_opened(lazy, reference)
+    with xr.open_zarr(path, mask_and_scale=False) as raw:  # the integers as they are
+        assert raw.status.dtype == np.int8 and raw.stick_count.dtype == np.int32
+        np.testing.assert_array_equal(raw.stick_class.values, reference.stick_class.values)
     same(ss.combine_store(path), reference)
     status = ss.store_status(path)
     assert status.complete and status.done == tuple(range(N_BLOCKS))
@@ -116,6 +136,16 @@ def test_partial_store_resumes_only_missing(tmp_path, reference, caplog):
         div = partial.divergence.values
         np.testing.assert_array_equal(div[done], reference.divergence.values[done])
         assert np.isnan(div[~done]).all()  # not computed yet: the fill value
+        # The integer variables too: missing, not 0 (which is "ok", "slip_slip", ...).
+        for name in ("status", "stick_class", "chaotic", "stick_count", "n_steps"):
+            values = partial[name].values
+            assert np.isnan(values[~done]).all(), name
+            np.testing.assert_array_equal(values[done], reference[name].values[done])
+    with xr.open_zarr(path, mask_and_scale=False) as raw:  # -1: not a flag or a count
+        for name in ("status", "stick_class", "stick_count"):
+            assert raw[name].dtype == reference[name].dtype, name
+            assert (raw[name].values[~done] == -1).all(), name
+            assert raw[name].attrs["_FillValue"] == -1
     status = ss.store_status(path)
     assert status.missing == (1, 3) and status.points_done == 4
     with pytest.raises(ss.StoreIncompleteError, match=r"missing 2 of 4 chunks \(1, 3\)"):
@@ -195,7 +225,7 @@ def test_zarr_store_of_another_system(tmp_path):
     path = tmp_path / "single.zarr"
     same(ss.classify_grid(system, **kw, store=path), ref)
     with xr.open_zarr(path) as lazy:
-        same(lazy.load(), ref)
+        same_opened(lazy, ref)
 
 
 def test_engine_arguments(tmp_path, monkeypatch):
@@ -267,7 +297,7 @@ def test_zarr_store_of_a_single_point(tmp_path):
     path = tmp_path / "point.zarr"
     same(ss.classify_grid(**kw, store=path), ref)
     with xr.open_zarr(path) as lazy:
-        same(lazy.load(), ref)
+        same_opened(lazy, ref)
     assert ss.store_status(path).done == (0,)
 
 
@@ -282,4 +312,77 @@ def test_zarr_store_with_trailing_dimensions_and_an_ensemble(tmp_path):
     got = ss.classify_grid(system, **kw, indicators=indicators, store=tmp_path / "s.zarr")
     assert want["maxima"].dims[-1] == "maximum" and want.sizes["maximum"] == 9
     same(want, got)
-    same(want, xr.open_zarr(tmp_path / "s.zarr").load())
+    same_opened(xr.open_zarr(tmp_path / "s.zarr"), want)
+
+
+def test_zarr_suffix_in_any_case(tmp_path, reference):
+    """``.ZARR`` names a Zarr store too (not, silently, a netCDF folder)."""
+    path = tmp_path / "upper.ZARR"
+    same(ss.classify_grid(**KW, store=path), reference)
+    assert (path / ".zgroup").is_file() and not (path / "manifest.json").exists()
+    assert ss.store_status(path).complete
+    same(ss.combine_store(path), reference)
+    old = tmp_path / "folder.ZARR"  # a netCDF folder under such a name is named as one
+    old.mkdir()
+    (old / "manifest.json").write_text("{}")
+    with pytest.raises(ss.StoreError, match="is a netCDF-folder store"):
+        ss.store_status(old)
+
+
+def test_status_of_no_store_says_so(tmp_path):
+    """The readers say what they found; only a call that would write says it refuses."""
+    for name in ("nope", "nope.zarr", "nope.ZARR"):
+        for read in (ss.store_status, ss.combine_store):
+            with pytest.raises(ss.StoreError, match="no store at") as info:
+                read(tmp_path / name)
+            assert "refusing to write" not in str(info.value)
+    mine = tmp_path / "mine.zarr"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    with pytest.raises(ss.StoreError, match="not a stickslip_jax Zarr store") as info:
+        ss.store_status(mine)
+    assert "refusing to write" not in str(info.value)
+    with pytest.raises(ss.StoreError, match="refusing to write into it"):
+        ss.classify_grid(**KW, store=mine)
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
+
+
+def test_zarr_damaged_blocks_are_never_used(tmp_path, reference, caplog):
+    """A chunk file truncated or deleted outside stickslip_jax: found (the checksum, the
+    file listing), never used, nothing deleted; the status tool lists the blocks, and
+    deleting the named done markers recomputes them."""
+    caplog.set_level(logging.INFO, logger="stickslip_jax")
+    path = tmp_path / "sweep.zarr"
+    ss.classify_grid(**KW, store=path)
+
+    def truncate(name):
+        data = (path / name).read_bytes()
+        (path / name).write_bytes(data[: len(data) // 2])
+
+    truncate("status/1.0")  # block 1 (rows of v0 = 2.5)
+    truncate("amplitude/2.0.0")  # block 2: decodes to garbage without its checksum
+    (path / "stick_class" / "3.0.0").unlink()  # block 3
+    files = chunk_files(path)
+    markers = [path / "stickslip_jax" / "done" / f"{i}.0" for i in (1, 2, 3)]
+    status = ss.store_status(path)  # reads the status chunks; lists every file
+    assert status.damaged == (1, 3) and status.done == (0, 2) and not status.complete
+    assert status.delete_to_repair == (markers[0], markers[2])
+    assert status.points_done == 4 and sum(status.status_counts.values()) == 4
+    found = (
+        r"3 block\(s\) of Zarr store .* damaged \(block 1: status: .*block 2: amplitude: "
+        r".*block 3: chunk file\(s\) missing: stick_class/3\.0\.0\).*nothing damaged was "
+        r"used; delete the blocks' done marker\(s\) .*done/1\.0.*done/2\.0.*done/3\.0"
+    )
+    with pytest.raises(ss.StoreError, match=found) as info:
+        ss.classify_grid(**KW, store=path)
+    assert info.value.delete_to_repair == tuple(markers)  # for a script
+    with pytest.raises(ss.StoreError, match=found):
+        ss.combine_store(path)
+    assert chunk_files(path) == files  # nothing deleted or rewritten
+    for marker in markers:
+        marker.unlink()
+    caplog.clear()
+    same(ss.classify_grid(**KW, store=path), reference)
+    assert computed(caplog.text) == 3
+    assert ss.store_status(path).complete and ss.store_status(path).damaged == ()
+    same(ss.combine_store(path), reference)

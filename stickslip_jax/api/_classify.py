@@ -8,7 +8,14 @@ import xarray as xr
 
 from .._setup import keep_memory_maps
 from ..indicators import CORE_VARIABLES, indicators_config, resolve_indicators
-from ..io import build_dataset, grid_metadata, run_with_store, store_config, variable_to_json
+from ..io import (
+    build_dataset,
+    grid_metadata,
+    resume_chunk_size,
+    run_with_store,
+    store_config,
+    variable_to_json,
+)
 from ..models import AbstractBeltSystem
 from ..numerics import Numerics, Protocol, protocol_config, resolve_numerics, resolve_protocol
 from ..sweep import (
@@ -220,6 +227,8 @@ def classify_grid(
         rnum = resolve_numerics(num, resolved)
         per_point = int(BYTES_PER_POINT * max(1.0, system.n / 2))
         size = chunk_size_for(grid.size, exe.chunk_size, exe.memory_budget, per_point)
+        if store is not None and exe.chunk_size is None:  # a store resumes with its own
+            size = resume_chunk_size(store, size)
         sweep = Sweep(
             classify_batch(rprot, rnum, queue=exe.queue),
             (template_of(system), rprot, rnum),

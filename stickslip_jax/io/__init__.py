@@ -13,10 +13,12 @@ from ._resume import run_with_store as run_with_store, store_config as store_con
 from ._status import (
     StoreStatus as StoreStatus,
     combine_store as combine_store,
+    resume_chunk_size as resume_chunk_size,
     store_status as store_status,
 )
 from ._store import (
     ChunkStore as ChunkStore,
+    StoreDamageError as StoreDamageError,
     StoreError as StoreError,
     StoreIncompleteError as StoreIncompleteError,
 )

@@ -185,14 +185,17 @@ def run_with_store(
     outputs = Outputs(n_points, StoreError)
     loaded: set[int] = set()
 
-    def load(i: int) -> None:
-        start, stop = st.bounds(i)
-        piece, _ = st.load(i, _axis_points(grid, start, stop))
-        outputs.put(start, piece, f"chunk file {str(st.chunk_path(i))!r}")
+    def put(i: int, piece) -> None:
+        outputs.put(st.bounds(i)[0], piece, f"chunk file {str(st.chunk_path(i))!r}")
         loaded.add(i)
 
-    for i in sorted(st.present()):
-        load(i)
+    def chunk_points(i: int):
+        return _axis_points(grid, *st.bounds(i))
+
+    def load(i: int) -> None:
+        st.load_each([i], put, chunk_points)
+
+    st.load_each(sorted(st.present()), put, chunk_points)  # every damaged file named
     mine = [i for i in range(n_chunks) if i % count == index]
     todo = [i for i in mine if i not in loaded]
     where = f"store {str(st.path)!r}" + (f", process {index} of {count}" if count > 1 else "")

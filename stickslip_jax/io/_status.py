@@ -1,9 +1,10 @@
-"""What a store holds (:func:`store_status`) and its Dataset (:func:`combine_store`),
-for both kinds of store: the netCDF folder and the Zarr store (a path ending in
-``.zarr``)."""
+"""What a store holds (:func:`store_status`), its Dataset (:func:`combine_store`) and
+its chunk size (:func:`resume_chunk_size`), for both kinds of store: the netCDF folder
+and the Zarr store (a path ending in ``.zarr``)."""
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,10 +15,13 @@ import xarray as xr
 from ..numerics import STATUS_MEANINGS
 from ..sweep import Outputs, Progress, format_counts
 from ._dataset import build_dataset, variable_from_json
-from ._store import ChunkStore, StoreError, StoreIncompleteError
+from ._store import MANIFEST, ChunkStore, StoreDamageError, StoreError, StoreIncompleteError
 from ._zarr import ZarrStore, is_zarr_path
+from ._zarr_chunks import missing_files
 
-__all__ = ["StoreStatus", "combine_store", "store_status"]
+__all__ = ["StoreStatus", "combine_store", "resume_chunk_size", "store_status"]
+
+logger = logging.getLogger("stickslip_jax")
 
 
 @dataclass(frozen=True)
@@ -27,9 +31,14 @@ class StoreStatus:
     - ``path``: the store directory.
     - ``config``: the configuration of the sweep (from the manifest).
     - ``n_points``, ``chunk_size``, ``n_chunks``: its layout.
-    - ``done``, ``missing``: chunk indices present / still to compute.
-    - ``points_done``: points in the present chunks.
-    - ``status_counts``: points per status over the present chunks.
+    - ``done``, ``missing``: chunk indices present / still to compute (the damaged
+      ones among them).
+    - ``points_done``: points in the done chunks.
+    - ``status_counts``: points per status over the done chunks.
+    - ``damaged``: chunk indices whose files are there but unusable (truncated or
+      changed outside stickslip_jax); never used. ``delete_to_repair``: the files to
+      delete so that the same ``classify_grid`` call recomputes them (the chunk files
+      of a netCDF folder, the blocks' ``done`` markers of a Zarr store).
     """
 
     path: Path
@@ -41,6 +50,8 @@ class StoreStatus:
     missing: tuple[int, ...]
     points_done: int
     status_counts: dict[str, int]
+    damaged: tuple[int, ...] = ()
+    delete_to_repair: tuple[Path, ...] = ()
 
     @property
     def complete(self) -> bool:
@@ -50,33 +61,53 @@ class StoreStatus:
 def store_status(path: str | os.PathLike) -> StoreStatus:
     """Inspect the store at ``path`` without computing or changing anything.
 
-    Raises a :class:`StoreError` when it is not a store or a chunk file is damaged. For
-    a Zarr store, ``done``/``missing`` are its blocks (the Zarr chunks).
+    Raises a :class:`StoreError` when there is no store at ``path`` (or its
+    configuration is unreadable); damaged chunks are reported in ``damaged``. A netCDF
+    folder's chunk files are read whole; for a Zarr store, ``done``/``missing`` are its
+    blocks (the Zarr chunks), the chunk files of every variable of the done blocks are
+    checked to be there and their ``status`` chunks are read (with their checksums; the
+    other variables' checksums are checked where ``classify_grid`` and
+    :func:`combine_store` read them).
     """
     if is_zarr_path(path):
         return _zarr_status(path)
     content = ChunkStore.read_manifest(Path(path))
     store = ChunkStore(path, content["config"], writable=False)
-    done = sorted(store.present())
     counts = dict.fromkeys(STATUS_MEANINGS, 0)
-    points_done = 0
-    for i in done:
-        outputs, _ = store.load(i)
-        start, stop = store.bounds(i)
-        points_done += stop - start
+    done, damaged = [], {}
+    for i in sorted(store.present()):
+        try:
+            outputs, _ = store.load(i)
+        except StoreDamageError as e:
+            damaged[i] = e.delete_to_repair[0]
+            continue
+        except FileNotFoundError:  # deleted meanwhile
+            continue
+        done.append(i)
         if "status" in outputs:
-            for code, c in enumerate(np.bincount(outputs["status"], minlength=len(counts))):
-                counts[STATUS_MEANINGS[code]] += int(c)
+            _count(counts, outputs["status"])
+    bounds = [store.bounds(i) for i in done]
+    return _status(store, store.chunk_size, done, damaged, bounds, counts)
+
+
+def _count(counts: dict[str, int], codes) -> None:
+    for code, c in enumerate(np.bincount(np.ravel(codes), minlength=len(counts))):
+        counts[STATUS_MEANINGS[code]] += int(c)
+
+
+def _status(store, chunk_size, done, damaged, bounds, counts) -> StoreStatus:
     return StoreStatus(
         path=store.path,
         config=store.config,
         n_points=store.n_points,
-        chunk_size=store.chunk_size,
+        chunk_size=int(chunk_size),
         n_chunks=store.n_chunks,
         done=tuple(done),
         missing=tuple(sorted(set(range(store.n_chunks)) - set(done))),
-        points_done=points_done,
+        points_done=sum(stop - start for start, stop in bounds),
         status_counts=counts,
+        damaged=tuple(sorted(damaged)),
+        delete_to_repair=tuple(damaged[i] for i in sorted(damaged)),
     )
 
 
@@ -115,11 +146,13 @@ def combine_store(path: str | os.PathLike, *, progress: bool = False) -> xr.Data
         return store.dataset(store.load())
     bar = Progress(store.n_points, enabled=progress, label="combine_store")
     outputs = Outputs(store.n_points, StoreError)
-    for i in range(store.n_chunks):
+
+    def put(i, piece):
         start, stop = store.bounds(i)
-        piece, _ = store.load(i)
         outputs.put(start, piece, f"chunk file {str(store.chunk_path(i))!r}")
         bar.update(stop - start)
+
+    store.load_each(range(store.n_chunks), put)  # every damaged file named
     bar.finish(f"{store.n_points} points: {format_counts(outputs.counts)}")
     grid, ds = config["grid"], config["dataset"]
     axes = {k: np.asarray(grid["axes"][k], np.float64) for k in grid["axis_order"]}
@@ -137,25 +170,49 @@ def combine_store(path: str | os.PathLike, *, progress: bool = False) -> xr.Data
 
 def _zarr_status(path) -> StoreStatus:
     store = ZarrStore(path, ZarrStore.read_config(path), writable=False)
-    done = sorted(store.present())
     counts = dict.fromkeys(STATUS_MEANINGS, 0)
-    points_done = 0
-    status = store.array("status")
-    for i in done:  # reads the done blocks only: the cost grows with them
-        region = store.slices(i)
-        points_done += int(np.prod([s.stop - s.start for s in region]))
+    present = store.present()
+    bad = missing_files(store, present)
+    status = store.arrays(("status",)).get("status")
+    done = []
+    for i in sorted(present - set(bad)):  # reads the done blocks only: the cost grows with them
         if status is not None:
-            codes = np.bincount(np.asarray(status[region]).ravel(), minlength=len(counts))
-            for code, c in enumerate(codes[: len(counts)]):
-                counts[STATUS_MEANINGS[code]] += int(c)
-    return StoreStatus(
-        path=store.path,
-        config=store.config,
-        n_points=store.n_points,
-        chunk_size=int(store.config["layout"]["chunk_size"]),
-        n_chunks=store.n_chunks,
-        done=tuple(done),
-        missing=tuple(sorted(set(range(store.n_chunks)) - set(done))),
-        points_done=points_done,
-        status_counts=counts,
-    )
+            try:  # with its checksum
+                codes = np.asarray(status[store.slices(i)])
+            except Exception as e:  # numcodecs / zarr raise many kinds
+                bad[i] = f"status: {type(e).__name__}: {e}"
+                continue
+            if codes.min(initial=0) < 0 or codes.max(initial=0) >= len(counts):
+                bad[i] = "status values out of range"
+                continue
+            _count(counts, codes)
+        done.append(i)
+    bounds = [(0, len(store.points(i))) for i in done]
+    damaged = {i: store.done_file(i) for i in bad}
+    return _status(store, store.config["layout"]["chunk_size"], done, damaged, bounds, counts)
+
+
+def resume_chunk_size(store, default: int) -> int:
+    """The chunk size of the store at ``store``, for a call that did not choose one:
+    the store's (its results do not depend on it, and it is part of the store's
+    configuration), else ``default`` (no store there yet, or one that opening refuses
+    anyway, with the reason)."""
+    size = None
+    try:
+        path = Path(store)
+        if is_zarr_path(store) and path.is_dir():
+            size = ZarrStore.read_config(path)["layout"]["chunk_size"]
+        elif not is_zarr_path(store) and (path / MANIFEST).is_file():
+            size = ChunkStore.read_manifest(path)["config"]["layout"]["chunk_size"]
+    except (StoreError, ImportError, OSError, KeyError, TypeError):
+        return default
+    if not (isinstance(size, int) and not isinstance(size, bool) and size > 0):
+        return default
+    if size != default:
+        logger.info(
+            "store %r: resuming with its chunk_size=%d (the default here would be %d)",
+            str(path),
+            size,
+            default,
+        )
+    return size

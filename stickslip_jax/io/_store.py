@@ -23,10 +23,11 @@ chunk file carries the fingerprint (SHA-256 of the configuration) and its chunk 
 start, stop and parameter values, and is checked against them when it is read.
 
 **Damage.** A chunk file that cannot be read raises a :class:`StoreError` naming the
-file; it is never deleted or overwritten automatically: delete it and call again to
-recompute that chunk. A write that fails (full disk, read-only directory) raises an
-``OSError`` with the original ``errno`` and says how many chunks are safe; the partial
-temporary file is removed.
+file (all of them, where all are read; ``store_status`` lists them); it is never used,
+deleted or overwritten automatically: delete it and call again to recompute that
+chunk. A write that fails (full disk, read-only directory) raises an ``OSError`` with
+the original ``errno`` and says how many chunks are safe; the partial temporary file
+is removed.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ __all__ = [
     "FORMAT",
     "FORMAT_VERSION",
     "ChunkStore",
+    "StoreDamageError",
     "StoreError",
     "StoreIncompleteError",
     "config_refusal",
@@ -69,6 +71,17 @@ class StoreError(ValueError):
 
 class StoreIncompleteError(RuntimeError):
     """Chunks of a multi-process sweep are still missing from the store."""
+
+
+class StoreDamageError(StoreError):
+    """Files of a store damaged outside stickslip_jax: never used, deleted or
+    overwritten. ``delete_to_repair``: the files to delete so that the same call
+    recomputes what they held; ``why``: what is wrong (one file)."""
+
+    def __init__(self, message: str, delete_to_repair, why: str = ""):
+        super().__init__(message)
+        self.delete_to_repair = tuple(Path(p) for p in delete_to_repair)
+        self.why = why
 
 
 def config_refusal(path, stored: Mapping, config: Mapping) -> StoreError:
@@ -317,12 +330,37 @@ class ChunkStore:
             attrs["status_counts_json"] = json.dumps(dict(counts))
         return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
-    def _damaged(self, path: Path, why: str) -> StoreError:
-        return StoreError(
+    def _damaged(self, path: Path, why: str) -> StoreDamageError:
+        return StoreDamageError(
             f"chunk file {str(path)!r} is unusable: {why}. Chunk files are written "
             "atomically, so it was truncated or damaged outside stickslip_jax. Nothing was "
-            "deleted; delete this file and call again to recompute its chunk."
+            "deleted; delete this file and call again to recompute its chunk.",
+            [path],
+            why,
         )
+
+    def load_each(self, indices, put, points=None) -> None:
+        """``put(index, outputs)`` for each good chunk of ``indices`` (``points(i)``: its
+        parameter values, checked), then one StoreError naming every damaged file."""
+        bad: list[StoreDamageError] = []
+        for i in indices:
+            try:
+                put(i, self.load(i, None if points is None else points(i))[0])
+            except StoreDamageError as e:
+                bad.append(e)
+        if len(bad) > 1:
+            files = [e.delete_to_repair[0] for e in bad]
+            shown = "; ".join(f"{str(e.delete_to_repair[0])!r} ({e.why})" for e in bad[:10])
+            raise StoreDamageError(
+                f"{len(bad)} chunk files of store {str(self.path)!r} are unusable: {shown}"
+                f"{'; ...' if len(bad) > 10 else ''}. Chunk files are written atomically, "
+                "so they were damaged outside stickslip_jax. Nothing was deleted; delete "
+                "these files (all of them in this error's `delete_to_repair`) and call "
+                "again to recompute their chunks.",
+                files,
+            ) from bad[0]
+        if bad:
+            raise bad[0]
 
     def load(
         self, index: int, points: Mapping[str, np.ndarray] | None = None

@@ -5,7 +5,8 @@ A store whose path ends in ``.zarr`` is one Zarr (format 2) group::
     PATH/                     the Dataset: the grid's coordinates, the CF attributes,
                               every variable at its full shape (written first, as a
                               template, with no data: unwritten points read as the
-                              fill value, NaN for floats and 0 for integers)
+                              fill value, NaN for floats and -1 for integers, which
+                              ``xr.open_zarr`` masks as NaN)
     PATH/stickslip_jax/       the store's bookkeeping: ``done`` (1 per finished point,
                               same dims as the grid) and the configuration (JSON) with
                               its fingerprint, in the group's attributes
@@ -19,11 +20,15 @@ a resumed run computes the blocks with a point not done.
 
 **Atomicity.** Zarr writes every chunk through a temporary file and a rename; the
 template is built in a temporary directory renamed into place. A kill at any moment
-loses at most the blocks in flight (``done`` is written after the data).
+loses at most the blocks in flight (``done`` is written after the data). **Damage**
+(a chunk file missing or failing its CRC-32 checksum) is found and refused, never used
+(``_zarr_chunks.py``).
 
 ``xr.open_zarr(PATH)`` gives the result lazily, partial while a sweep runs (``done``:
-``xr.open_zarr(PATH, group="stickslip_jax")``), identical to the in-memory Dataset once
-it is complete (except ``history``).
+``xr.open_zarr(PATH, group="stickslip_jax")``; points not computed yet are NaN in every
+variable), with the in-memory Dataset's values once complete (its integer variables as
+floats: xarray masks their fill value; :func:`~stickslip_jax.io.combine_store` gives
+the Dataset itself, dtypes included).
 """
 
 from __future__ import annotations
@@ -43,19 +48,22 @@ import xarray as xr
 from . import _files
 from ._dataset import build_dataset, variable_from_json
 from ._store import StoreError, config_refusal
+from ._zarr_chunks import damage_error, done_marker, missing_files, unreadable, variable_encoding
 
 __all__ = ["GROUP", "ZARR_FORMAT", "ZarrStore", "block_shape", "is_zarr_path", "require_zarr"]
 
-#: Name of the Zarr store layout (part of the configuration).
+#: Name of the Zarr store layout (part of the configuration); version 2: integer fill
+#: value -1 (was 0), a checksum in every chunk file, all chunk files written.
 ZARR_FORMAT: str = "stickslip_jax zarr store"
-ZARR_FORMAT_VERSION: int = 1
+ZARR_FORMAT_VERSION: int = 2
 #: The group holding ``done`` and the configuration.
 GROUP: str = "stickslip_jax"
 
 
 def is_zarr_path(store) -> bool:
-    """Whether ``store`` names a Zarr store (a path ending in ``.zarr``)."""
-    return isinstance(store, str | os.PathLike) and os.fspath(store).rstrip("/").endswith(".zarr")
+    """Whether ``store`` names a Zarr store (a path ending in ``.zarr``, any case)."""
+    ok = isinstance(store, str | os.PathLike)
+    return ok and str(os.fspath(store)).rstrip("/").lower().endswith(".zarr")
 
 
 def require_zarr():
@@ -131,7 +139,7 @@ class ZarrStore:
             if not writable or outputs is None:
                 raise StoreError(f"no store at {str(path)!r}.")
             self._create(outputs)
-        stored = self.read_config(path)
+        stored = self.read_config(path, writing=writable)
         if stored != self.config:
             raise config_refusal(path, stored, self.config)
         group = self._group("r+" if writable else "r")
@@ -148,15 +156,25 @@ class ZarrStore:
         )
 
     @staticmethod
-    def read_config(path: str | os.PathLike) -> dict:
-        """The configuration stored in the Zarr store ``path`` (a StoreError if none)."""
+    def read_config(path: str | os.PathLike, *, writing: bool = False) -> dict:
+        """The configuration stored in the Zarr store ``path`` (a StoreError if none;
+        ``writing``: the error says that the call refuses to write there)."""
         zarr = require_zarr()
         path = Path(path)
+        if not path.exists():
+            raise StoreError(f"no store at {str(path)!r} (no such directory).")
         if not (path / GROUP).is_dir():
             what = "is not a stickslip_jax Zarr store (no stickslip_jax group)"
             if path.is_dir() and not any(path.iterdir()):
                 what = "is an empty directory, not a stickslip_jax Zarr store"
-            raise StoreError(f"{str(path)!r} {what}; refusing to write into it.")
+            elif (path / "manifest.json").is_file():
+                what = (
+                    "is a netCDF-folder store (it has a manifest.json), not a Zarr store: "
+                    "a path ending in .zarr (in any case) names a Zarr store; rename the "
+                    "folder to a name without .zarr to use it"
+                )
+            end = "; refusing to write into it." if writing else "."
+            raise StoreError(f"{str(path)!r} {what}{end}")
         try:
             group = zarr.open_group(path / GROUP, mode="r", zarr_format=2, use_consolidated=False)
             config = json.loads(group.attrs["config_json"])
@@ -203,7 +221,7 @@ class ZarrStore:
             template = self.dataset(empty)
             template = template.chunk(dict.fromkeys(template.dims, -1))
             encoding = {
-                name: {"chunks": (*self.block, *var.shape[len(self.dims) :])}
+                name: variable_encoding(var, (*self.block, *var.shape[len(self.dims) :]))
                 for name, var in template.data_vars.items()
             }
             template.to_zarr(
@@ -275,9 +293,17 @@ class ZarrStore:
 
     # -- blocks -----------------------------------------------------------------------
 
+    def block_position(self, index: int) -> tuple[int, ...]:
+        """Block ``index``'s position in the grid of blocks (blocks in C order)."""
+        return tuple(int(j) for j in np.unravel_index(index, self.counts)) if self.counts else ()
+
+    def done_file(self, index: int) -> Path:
+        """The ``done`` marker of block ``index`` (deleting it marks the block not done)."""
+        return done_marker(self.path, GROUP, self.block_position(index))
+
     def slices(self, index: int) -> tuple[slice, ...]:
         """The region of block ``index`` (blocks in C order over the block grid)."""
-        at = np.unravel_index(index, self.counts) if self.counts else ()
+        at = self.block_position(index)
         return tuple(
             slice(int(j) * b, min((int(j) + 1) * b, n))
             for j, b, n in zip(at, self.block, self.shape, strict=True)
@@ -318,8 +344,7 @@ class ZarrStore:
         return found
 
     def has(self, index: int) -> bool:
-        at = np.unravel_index(index, self.counts) if self.counts else (0,)
-        return (self.path / GROUP / "done" / ".".join(str(int(a)) for a in at)).exists()
+        return self.done_file(index).exists()
 
     def write(self, index: int, outputs: Mapping[str, np.ndarray]) -> None:
         """Store block ``index`` (``outputs``: flat, in the order of :meth:`points`)."""
@@ -332,24 +357,41 @@ class ZarrStore:
         except (OSError, PermissionError) as e:
             raise self.write_failure(f"block {index}", e) from e
 
-    def array(self, name: str):
-        """The Zarr array of variable ``name`` (``None`` when the store has none)."""
+    def arrays(self, names=None) -> dict:
+        """``name -> Zarr array`` of the store's variables (of ``names``, default all)."""
         root = self.zarr.open_group(self.path, mode="r", zarr_format=2, use_consolidated=True)
-        return root[name] if name in root else None
+        wanted = [v["name"] for v in self.config["dataset"]["variables"]]
+        if names is not None:
+            wanted = [n for n in wanted if n in set(names)]
+        return {n: root[n] for n in wanted if n in root}
+
+    def variable_ndims(self) -> dict[str, int]:
+        """``name -> number of trailing dimensions`` of the store's variables."""
+        return {n: a.ndim - len(self.dims) for n, a in self.arrays().items()}
 
     def load(self) -> dict[str, np.ndarray]:
-        """The stored outputs as flat ``(N, ...)`` arrays (raw values, as computed)."""
-        with xr.open_zarr(
-            self.path, mask_and_scale=False, decode_times=False, chunks=None, consolidated=True
-        ) as ds:
-            names = [v["name"] for v in self.config["dataset"]["variables"]]
-            return {
-                n: np.asarray(ds[n].values).reshape(self.n_points, *ds[n].shape[len(self.dims) :])
-                for n in names
-                if n in ds.data_vars
-            }
+        """The stored outputs as flat ``(N, ...)`` arrays (raw values, as computed); a
+        :class:`StoreError` naming the damaged blocks if any."""
+        done = self.present()
+        missing = missing_files(self, done)
+        if missing:  # then every damaged block, in one message
+            raise damage_error(self, {**unreadable(self, done - set(missing)), **missing})
+        try:
+            with xr.open_zarr(
+                self.path, mask_and_scale=False, decode_times=False, chunks=None, consolidated=True
+            ) as ds:
+                names = [v["name"] for v in self.config["dataset"]["variables"]]
+                shape = {n: (self.n_points, *ds[n].shape[len(self.dims) :]) for n in ds.data_vars}
+                return {n: np.asarray(ds[n].values).reshape(shape[n]) for n in names if n in shape}
+        except Exception as e:  # a chunk that fails its checksum or cannot be decoded
+            bad = unreadable(self, done)
+            if bad:
+                raise damage_error(self, bad) from e
+            raise
 
 
 def write_region(ds: xr.Dataset, path: Path, region: dict) -> None:
     """The one place block data reach the disk (tests patch it to simulate a full disk)."""
-    ds.to_zarr(path, region=region, mode="r+", zarr_format=2, consolidated=False)
+    ds.to_zarr(
+        path, region=region, mode="r+", zarr_format=2, consolidated=False, write_empty_chunks=True
+    )
