@@ -6,7 +6,9 @@ computes the paper's section ``T02 = 19.62`` over ``v0 = 0.1 .. 4.0`` (step 0.1)
 and stick class per oscillator) and prints a short summary. ``--section T01=29.43``
 gives the paper's other section, over ``v0`` x ``T02``; ``--model single_mass`` and
 ``--model chain`` the other built-in systems, ``--grid NAME=RANGE`` and
-``--set NAME=VALUE`` any parameter.
+``--set NAME=VALUE`` any parameter (``--grid`` gives every axis: not with ``--v0`` or
+``--T0``; ``--section`` then only fixes its value). Every argument is checked, and the
+output directory made, before anything is computed: a bad one is a usage error (exit 2).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import argparse
 import contextlib
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -47,14 +50,22 @@ def init_cpu_devices(n: int) -> int:
     return jax.local_device_count()
 
 
+#: The most values of one axis: a range beyond it is a typo (``0:50:1e-9``), not a grid.
+MAX_AXIS = 1_000_000
+
+
 def parse_range(text: str) -> np.ndarray:
     """``"start:stop:step"`` (inclusive stop), ``"a,b,c"`` or a single number."""
     try:
         if ":" in text:
             start, stop, step = (float(p) for p in text.split(":"))
-            if step <= 0 or stop < start:
+            if not np.isfinite([start, stop, step]).all() or step <= 0 or stop < start:
                 raise ValueError
             n = int(np.floor((stop - start) / step + 1e-9)) + 1
+            if n > MAX_AXIS:
+                raise argparse.ArgumentTypeError(
+                    f"{text!r} has {n} values, more than {MAX_AXIS}; check the step"
+                )
             return np.round(start + step * np.arange(n), 10)
         values = [float(p) for p in text.split(",")]
     except ValueError:
@@ -148,12 +159,12 @@ def summary(ds) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m stickslip_jax",
         description="Classify chaotic/regular and stick-slip/slip-slip motion over a grid of "
         "parameters (Awrejcewicz, Dzyubak & Grebogi 2005); by default the paper's section "
-        "T02 = 19.62 over v0 x T01.",
+        "T02 = 19.62 over v0 x T01. Every argument is checked before anything is computed.",
     )
     parser.add_argument(
         "--model",
@@ -162,19 +173,26 @@ def main(argv: list[str] | None = None) -> int:
         help="the system: the paper's two masses (default), a single mass with Coulomb "
         "friction, or a spring-block chain (--blocks) with velocity-weakening friction",
     )
-    parser.add_argument("--blocks", type=int, default=5, help="blocks of --model chain")
+    parser.add_argument("--blocks", type=int, default=None, help="blocks of --model chain (5)")
     parser.add_argument(
         "--section",
         type=_section,
-        default=("T02", 19.62),
+        default=None,
+        metavar="NAME=VALUE",
         help="two_mass: the fixed friction force, T02=19.62 (default, sweeps v0 x T01) or "
-        "T01=29.43 (sweeps v0 x T02)",
+        "T01=29.43 (sweeps v0 x T02); with --grid it only fixes that value, as --set does",
     )
     parser.add_argument(
-        "--v0", type=parse_range, default=None, help="two_mass: v0 grid (default 0.1:4.0:0.1)"
+        "--v0",
+        type=parse_range,
+        default=None,
+        help="two_mass: v0 grid of the section (default 0.1:4.0:0.1); not with --grid",
     )
     parser.add_argument(
-        "--T0", type=parse_range, default=None, help="two_mass: grid of the swept T0 (0:50:1)"
+        "--T0",
+        type=parse_range,
+        default=None,
+        help="two_mass: grid of the section's swept T0 (0:50:1); not with --grid",
     )
     parser.add_argument(
         "--grid",
@@ -182,7 +200,10 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="NAME=RANGE",
-        help="a grid axis of any parameter (repeatable); replaces the model's default grid",
+        help="a grid axis of any parameter, once per name (repeatable); replaces the model's "
+        "default grid (and --v0/--T0: give every axis this way); the other parameters keep "
+        "the model's values unless --set (or --section) fixes them. The PNG map draws one "
+        "or two axes: with more it is left out, with a note",
     )
     parser.add_argument(
         "--set",
@@ -190,10 +211,13 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="a fixed parameter value (repeatable)",
+        help="a fixed parameter value, once per name (repeatable); not a swept parameter",
     )
     parser.add_argument(
-        "--output", type=Path, default=Path("stickslip_output"), help="output directory"
+        "--output",
+        type=Path,
+        default=Path("stickslip_output"),
+        help="output directory (created and checked for writing before computing)",
     )
     parser.add_argument("--chunk-size", type=int, default=None, help="points per vmapped batch")
     parser.add_argument("--dtype", choices=("float64", "float32"), default="float64")
@@ -208,45 +232,122 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--no-progress", action="store_true", help="do not show progress")
     parser.add_argument("--no-plot", action="store_true", help="do not write the PNG map")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _twice(option: str, pairs) -> None:
+    names = [name for name, _ in pairs]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ValueError(f"{option} {repeated[0]}= given more than once; give each name once")
+
+
+def _layout(args) -> tuple[dict[str, np.ndarray], dict[str, float], str, str]:
+    """The grid axes, fixed values, file stem and title of the arguments, or a
+    ``ValueError`` for a combination the main job refuses (no argument is dropped)."""
     if args.cpu_devices < 1:
-        parser.error(f"--cpu-devices must be at least 1, got {args.cpu_devices}")
-    if args.blocks < 1:
-        parser.error(f"--blocks must be at least 1, got {args.blocks}")
+        raise ValueError(f"--cpu-devices must be at least 1, got {args.cpu_devices}")
+    if args.blocks is not None and args.model != "chain":
+        raise ValueError("--blocks belongs to --model chain")
+    if args.blocks is not None and args.blocks < 1:
+        raise ValueError(f"--blocks must be at least 1, got {args.blocks}")
     if args.model != "two_mass" and (args.v0 is not None or args.T0 is not None):
-        parser.error("--v0 and --T0 belong to --model two_mass; use --grid NAME=RANGE")
+        raise ValueError("--v0 and --T0 belong to --model two_mass; use --grid NAME=RANGE")
+    if args.model != "two_mass" and args.section is not None:
+        raise ValueError(
+            "--section belongs to --model two_mass; fix a parameter with --set NAME=VALUE"
+        )
+    if args.grid and (args.v0 is not None or args.T0 is not None):
+        raise ValueError(
+            "--v0 and --T0 give the section's axes, which --grid replaces: give every axis "
+            "as --grid NAME=RANGE (e.g. --grid v0=1.5 --grid T01=1,2)"
+        )
+    _twice("--grid", args.grid)
+    _twice("--set", args.set)
     for name, values in args.set:
         if values.size != 1:
-            parser.error(f"--set {name}= takes one value, got {values.tolist()}")
+            raise ValueError(f"--set {name}= takes one value, got {values.tolist()}")
+    grid = dict(args.grid)
+    fixed = {name: float(values[0]) for name, values in args.set}
+    both = [name for name in fixed if name in grid]
+    if both:
+        raise ValueError(f"{both[0]} is both a --grid axis and a --set value; give one of them")
+    if args.grid or args.model != "two_mass":
+        if not args.grid:
+            grid = _default_grid(args.model)
+        elif args.section is not None:
+            name, value = args.section
+            if name in grid or name in fixed:
+                option = "--grid" if name in grid else "--set"
+                raise ValueError(f"--section {name}= and {option} {name}= both give {name}")
+            fixed[name] = value
+        stem, title = "_".join((args.model, *grid)), f"{args.model} over " + " x ".join(grid)
+        return grid, fixed, stem, title
+    from .api import PAPER_SECTION_T02, paper_axis
+
+    name, value = args.section or ("T02", PAPER_SECTION_T02)
+    swept = "T01" if name == "T02" else "T02"
+    grid = {
+        "v0": paper_axis("v0") if args.v0 is None else args.v0,
+        swept: paper_axis(swept) if args.T0 is None else args.T0,
+    }
+    if name in fixed:
+        raise ValueError(f"--set {name}= gives the section's fixed value: use --section {name}=")
+    for axis, option in (("v0", "--v0"), (swept, "--T0")):
+        if axis in fixed:
+            raise ValueError(
+                f"--set {axis}= fixes an axis of the section {name} = {value:g} (v0 x {swept}): "
+                f"give it as {option} VALUE, or every axis as --grid NAME=RANGE"
+            )
+    fixed[name] = value
+    return grid, fixed, f"section_{name}_{value:g}", f"section {name} = {value}"
+
+
+def _check_output(path: Path) -> None:
+    """Create the output directory and write a file there, or raise a ``ValueError``."""
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"--output {str(path)!r} is not a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as e:
+        raise ValueError(
+            f"--output {str(path)!r}: cannot write there ({e.strerror or e})"
+        ) from None
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        grid, fixed, stem, title = _layout(args)
+    except ValueError as e:
+        parser.error(str(e))
     devices = init_cpu_devices(args.cpu_devices)
 
     import stickslip_jax as ss
 
-    system = _model(args.model, args.blocks)
-    fixed: dict[str, float] = {name: float(values[0]) for name, values in args.set}
-    if args.grid:
-        grid = dict(args.grid)
-        stem = f"{args.model}_" + "_".join(grid)
-        title = f"{args.model} over " + " x ".join(grid)
-    elif args.model == "two_mass":
-        name, value = args.section
-        swept = "T01" if name == "T02" else "T02"
-        v0 = ss.paper_axis("v0") if args.v0 is None else args.v0
-        t0 = ss.paper_axis(swept) if args.T0 is None else args.T0
-        grid = {"v0": v0, swept: t0}
-        fixed.setdefault(name, value)
-        stem = f"section_{name}_{value:g}"
-        title = f"section {name} = {value}"
-    else:
-        grid = _default_grid(args.model)
-        stem = f"{args.model}_" + "_".join(grid)
-        title = f"{args.model} over " + " x ".join(grid)
+    from .sweep import make_grid
+
+    system = _model(args.model, 5 if args.blocks is None else args.blocks)
     unknown = [k for k in (*grid, *fixed) if k not in system.parameters()]
     if unknown:
         parser.error(
             f"unknown parameter(s) {unknown} of --model {args.model}; its parameters are "
             f"{', '.join(system.parameters())}"
         )
+    try:  # the library's own checks, before anything is compiled
+        make_grid(system, {**grid, **fixed})
+        options = {
+            "protocol": ss.Protocol(),
+            "numerics": ss.Numerics(rtol=args.rtol, atol=args.atol, dtype=args.dtype),
+            "execution": ss.Execution(chunk_size=args.chunk_size),
+        }
+        _check_output(args.output)
+    except ValueError as e:
+        parser.error(str(e))
+    plot = not args.no_plot and len(grid) <= 2
     axes = ", ".join(f"{k} {v[0]:g}..{v[-1]:g} ({len(v)})" for k, v in grid.items())
     n_points = int(np.prod([len(v) for v in grid.values()]))
     print(
@@ -255,22 +356,12 @@ def main(argv: list[str] | None = None) -> int:
         flush=True,
     )
     start = time.perf_counter()
-    ds = ss.classify_grid(
-        system,
-        **grid,
-        **fixed,
-        dtype=args.dtype,
-        rtol=args.rtol,
-        atol=args.atol,
-        chunk_size=args.chunk_size,
-        progress=not args.no_progress,
-    )
+    ds = ss.classify_grid(system, **options, **grid, **fixed, progress=not args.no_progress)
     elapsed = time.perf_counter() - start
-    args.output.mkdir(parents=True, exist_ok=True)
     nc = args.output / f"{stem}.nc"
     ds.to_netcdf(nc)
     print(f"wrote {nc}")
-    if not args.no_plot:
+    if plot:
         import matplotlib
 
         matplotlib.use("Agg")
@@ -281,6 +372,11 @@ def main(argv: list[str] | None = None) -> int:
         png = args.output / f"{stem}.png"
         result.fig.savefig(png, dpi=110, bbox_inches="tight")
         print(f"wrote {png}")
+    elif not args.no_plot:
+        print(
+            f"no map: it draws one or two swept axes, this grid has {len(grid)} "
+            f"({', '.join(grid)}); --no-plot leaves it out without this note"
+        )
     print(f"computed in {elapsed:.1f} s (including compilation)")
     print(summary(ds))
     return 0
