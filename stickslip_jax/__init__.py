@@ -43,6 +43,7 @@ from .indicators import (
     zero_one_test as zero_one_test,
 )
 from .io import (
+    StoreDamageError as StoreDamageError,
     StoreError as StoreError,
     StoreIncompleteError as StoreIncompleteError,
     StoreStatus as StoreStatus,
