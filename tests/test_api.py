@@ -188,6 +188,9 @@ def test_main_job_small(tmp_path, capsys):
         ({"T01": -1.0}, "T01"),
         ({"T02": np.nan}, "T02"),
         ({"v0": "fast"}, "v0"),
+        ({"v0": "0.3"}, "v0"),  # numpy would read 0.3
+        ({"v0": True}, "v0"),  # and 1.0
+        ({"T01": [True, False]}, "T01"),
         ({"v0": np.array([1.0, np.inf])}, "v0"),
         ({"v0": np.array([])}, "v0"),
         ({"v0": np.ones((2, 2))}, "v0"),

@@ -339,6 +339,8 @@ def test_invalid_vector_parameter():
         ss.amplitudes(np.array([1.0, 2.0]), 30.0, 19.62)
     with pytest.raises(ValueError, match="wrt"):
         ss.sensitivity_map(v0=np.array([1.0]), wrt=("x1",))
+    with pytest.raises(ValueError, match="wrt"):
+        ss.sensitivity_map(v0=np.array([1.0]), wrt=3)
 
 
 def test_amplitudes_trace_once_across_values(monkeypatch):

@@ -140,6 +140,9 @@ def test_parameter_names_and_bounds():
         models.SingleMassBelt(friction="coulomb")
     with pytest.raises(TypeError, match="forces"):
         models.SingleMassBelt(forces=[lambda t, x, v: x])
+    for forces in (models.HarmonicForcing, "harmonic"):  # the class, a name: not iterated
+        with pytest.raises(TypeError, match=r"`forces` must be .* got"):
+            models.SingleMassBelt(forces=forces)
     with pytest.raises(TypeError, match="laws"):
         models.SpringBlockChain(3, friction=(models.Coulomb(), models.Coulomb()))
 

@@ -187,6 +187,9 @@ def test_gradients_of_the_coulomb_cycle_are_analytic():
     np.testing.assert_allclose(float(value[0]), radius, rtol=1e-4)
     np.testing.assert_allclose(float(grads[0]), m * v0 / k / radius, rtol=1e-3)
     np.testing.assert_allclose(float(grads[1]), -(fs - fk) / k**2 / radius, rtol=1e-3)
+    # A traced kinetic force above the static one is refused as a concrete one is.
+    with jax.enable_x64(True), pytest.raises(Exception, match="`kinetic` must not exceed"):
+        jax.grad(lambda kin: ss.amplitudes(v0, system=system, kinetic=kin, **start)[0])(1.2)
 
 
 def test_stribeck_sensitivity_against_exact_differences():

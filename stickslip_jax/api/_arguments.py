@@ -250,4 +250,15 @@ def traced_checks(system: AbstractBeltSystem, values: dict, dtype) -> dict:
                 f"amplitudes: `{name}` must be finite and lie in {info.bounds_text()}.",
             )
         out[name] = arr
+    for name, p in params.items():  # `static <= ...`-type relations of traced values
+        traced = [k for k in (name, p.at_most) if k in values and not is_concrete(values[k])]
+        if p.at_most is None or not traced:
+            continue
+        lo, hi = (
+            out[k] if k in out else jnp.asarray(params[k].where(system), dtype)
+            for k in (name, p.at_most)
+        )
+        out[traced[0]] = eqx.error_if(
+            out[traced[0]], lo > hi, f"amplitudes: `{name}` must not exceed `{p.at_most}`."
+        )
     return out

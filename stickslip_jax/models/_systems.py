@@ -39,6 +39,11 @@ def _forces_tuple(forces) -> tuple[AbstractForce, ...]:
         return ()
     if isinstance(forces, AbstractForce):
         return (forces,)
+    if not isinstance(forces, tuple | list):
+        raise TypeError(
+            "`forces` must be a stickslip_jax.models.AbstractForce instance or a tuple of "
+            f"them (e.g. models.HarmonicForcing(F=0.3)), got {forces!r}."
+        )
     forces = tuple(forces)
     for f in forces:
         if not isinstance(f, AbstractForce):

@@ -44,6 +44,10 @@ class Grid:
 
 
 def _as_values(name: str, value) -> np.ndarray:
+    kind = value.dtype.kind if hasattr(value, "dtype") else np.asarray(value).dtype.kind
+    if isinstance(value, bool) or kind in "bUS":
+        # numpy reads True as 1.0 and "0.3" as 0.3: a mistake, not a value.
+        raise ValueError(f"`{name}` must be a real number or a 1-D array, got {value!r}.")
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as e:
