@@ -119,7 +119,7 @@ def sensitivity_map(
     explicit = system is not None
     system = system_argument(system, "sensitivity_map", positional=False)
     names = system.parameters()
-    wrt_t = (wrt,) if isinstance(wrt, str) else tuple(wrt) if isinstance(wrt, tuple | list) else ()
+    wrt_t = (wrt,) if isinstance(wrt, str) else tuple(wrt) if isinstance(wrt, Sequence) else ()
     if not wrt_t or any(w not in names for w in wrt_t) or len(set(wrt_t)) != len(wrt_t):
         raise ValueError(
             f"`wrt` must be distinct parameter names of {type(system).__name__} "

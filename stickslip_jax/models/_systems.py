@@ -37,18 +37,12 @@ _INVERSE = InverseVelocity()
 def _forces_tuple(forces) -> tuple[AbstractForce, ...]:
     if forces is None:
         return ()
-    if isinstance(forces, AbstractForce):
-        return (forces,)
-    if not isinstance(forces, tuple | list):
-        raise TypeError(
-            "`forces` must be a stickslip_jax.models.AbstractForce instance or a tuple of "
-            f"them (e.g. models.HarmonicForcing(F=0.3)), got {forces!r}."
-        )
-    forces = tuple(forces)
-    for f in forces:
+    forces = tuple(forces) if isinstance(forces, tuple | list) else (forces,)
+    for f in forces:  # a class or a name given instead is refused here, not iterated
         if not isinstance(f, AbstractForce):
             raise TypeError(
-                f"`forces` must be stickslip_jax.models.AbstractForce instances, got {f!r}."
+                "`forces` must be stickslip_jax.models.AbstractForce instances (e.g. "
+                f"models.HarmonicForcing(F=0.3)), got {f!r}."
             )
     return forces
 
