@@ -52,6 +52,8 @@ def init_cpu_devices(n: int) -> int:
 
 #: The most values of one axis: a range beyond it is a typo (``0:50:1e-9``), not a grid.
 MAX_AXIS = 1_000_000
+#: How many oscillators the map draws (a longer chain: the first ones; all are in the file).
+_MAP_OSCILLATORS = 4
 
 
 def parse_range(text: str) -> np.ndarray:
@@ -368,10 +370,14 @@ def main(argv: list[str] | None = None) -> int:
         from .plotting import plot_classification
 
         names = list(grid)
-        result = plot_classification(ds, x=names[0], y=names[1] if len(names) > 1 else None)
+        shown = list(ds.oscillator.values[:_MAP_OSCILLATORS])
+        result = plot_classification(
+            ds, x=names[0], y=names[1] if len(names) > 1 else None, oscillators=shown
+        )
         png = args.output / f"{stem}.png"
         result.fig.savefig(png, dpi=110, bbox_inches="tight")
-        print(f"wrote {png}")
+        more = ds.sizes["oscillator"] - len(shown)
+        print(f"wrote {png}" + (f" (oscillators 1-{len(shown)}; all in {nc.name})" if more else ""))
     elif not args.no_plot:
         print(
             f"no map: it draws one or two swept axes, this grid has {len(grid)} "

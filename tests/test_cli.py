@@ -128,6 +128,16 @@ def test_three_axes_skip_the_map(tmp_path, capsys):
         assert float(ds.T01) == 29.43
 
 
+def test_a_long_chain_maps_its_first_blocks(tmp_path, capsys):
+    """Five blocks: the map draws the first four and says so; the file has all five."""
+    argv = ["--model", "chain", "--blocks", "5", "--grid", "v0=0.4,0.8", "--grid", "delta=3"]
+    assert main([*argv, "--output", str(tmp_path), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "(oscillators 1-4; all in chain_v0_delta.nc)" in out, out
+    with xr.open_dataset(tmp_path / "chain_v0_delta.nc") as ds:
+        assert ds.sizes["oscillator"] == 5
+
+
 def test_no_traceback_from_the_command(tmp_path):
     """The console's view: exit code 2 and one error line, before any compiling."""
     command = [sys.executable, "-m", "stickslip_jax", *SMALL, "--output", "/proc/stickslip_x"]

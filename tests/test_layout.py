@@ -93,6 +93,27 @@ def test_modules_are_abstract_or_final():
             assert cls.__name__.startswith("Abstract"), (cls, subclassed)
 
 
+def test_abstract_attributes_are_abstract():
+    """``eqx.AbstractVar``/``AbstractClassVar`` need real annotations: stringified ones
+    (``from __future__ import annotations``) become plain dataclass fields, so a
+    subclass that forgets one gets "missing argument" and one that sets a plain class
+    attribute is refused."""
+    bad = []
+    for path in _modules():
+        source = path.read_text()
+        if "AbstractVar[" in source or "AbstractClassVar[" in source:
+            if "from __future__ import annotations" in source:
+                bad.append(str(path.relative_to(ROOT)))
+    assert not bad, bad
+    from stickslip_jax import indicators, models, numerics
+
+    assert models.AbstractFriction.__abstractclassvars__ == {"parameter_info"}
+    assert models.AbstractBeltSystem.__abstractclassvars__ == {"parameter_info"}
+    assert models.AbstractForce.__abstractclassvars__ == {"parameter_info"}
+    assert indicators.AbstractIndicator.__abstractclassvars__ == {"name", "uses_twin"}
+    assert numerics.AbstractWrappingSolver.__abstractvars__ == {"solver"}
+
+
 def _names(requirements) -> set[str]:
     return {
         d.split(">")[0].split("=")[0].split("[")[0].strip().lower().replace("-", "_")

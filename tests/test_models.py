@@ -145,6 +145,14 @@ def test_parameter_names_and_bounds():
             models.SingleMassBelt(forces=forces)
     with pytest.raises(TypeError, match="laws"):
         models.SpringBlockChain(3, friction=(models.Coulomb(), models.Coulomb()))
+    # A force on a mass the system does not have: refused when the system is built.
+    with pytest.raises(ValueError, match=r"mass=2\) acts on mass 2, but the system has 1"):
+        models.SingleMassBelt(forces=models.HarmonicForcing(mass=2))
+    with pytest.raises(ValueError, match="has 3 mass"):
+        models.SpringBlockChain(3, forces=(models.HarmonicForcing(), models.CubicSpring(mass=4)))
+    with pytest.raises(ValueError, match="has 2 mass"):
+        models.BeltSystem(np.eye(2), forces=models.CubicSpring(mass=3))
+    models.SpringBlockChain(3, forces=models.CubicSpring(mass=3))
 
 
 class _Linear(models.AbstractFriction):
@@ -190,6 +198,40 @@ class _Pendulums(models.AbstractBeltSystem):
 
     def initial_state(self):
         return (0.0, 0.0) * self.count
+
+
+def test_the_documented_recipe_for_a_law_works():
+    """``parameter_info = {...}`` without an annotation works as ``ClassVar`` does (it
+    did not: a stringified AbstractClassVar made it a field); a law that forgets it is
+    refused with its name."""
+
+    class Linear(models.AbstractFriction):
+        parameter_info = {"mu": models.ParameterInfo("friction level", "N", lower=0)}  # noqa: RUF012
+        mu: float = 1.0
+
+        def static_limit(self):
+            return jnp.asarray(self.mu)
+
+        def __call__(self, w, s=None):
+            s = jnp.sign(w) if s is None else s
+            return self.mu * s
+
+    assert Linear(mu=2.0).mu == 2.0
+    assert "mu" in models.SingleMassBelt(friction=Linear()).parameters()
+    with pytest.raises(ValueError, match="mu"):
+        Linear(mu=-1.0)
+
+    class Forgotten(models.AbstractFriction):
+        mu: float = 1.0
+
+        def static_limit(self):
+            return jnp.asarray(self.mu)
+
+        def __call__(self, w, s=None):
+            return self.mu * (jnp.sign(w) if s is None else s)
+
+    with pytest.raises(TypeError, match="parameter_info"):
+        Forgotten()
 
 
 def test_users_law_and_system():

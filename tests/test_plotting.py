@@ -715,7 +715,8 @@ def test_classification_three_oscillators_one_column_each():
 
 def test_classification_five_oscillators_selection():
     ds = make_grid(n_osc=5, seed=2)
-    _, axes, art = plotting.plot_classification(ds)  # default: the first 4 only
+    with pytest.warns(UserWarning, match=r"first 4 of 5 oscillators .*oscillators=\[2, 3, 4, 5\]"):
+        _, axes, art = plotting.plot_classification(ds)  # default: the first 4 only
     assert axes.shape == (2, 4) and art["oscillators"] == [1, 2, 3, 4]
     assert "chaos5" not in art and "stick5" not in art
     fig, axes, art = plotting.plot_classification(ds, oscillators=[5, 2, 4])
@@ -816,7 +817,8 @@ def test_strips_several_oscillators_order_and_selection():
     ylo, yhi = ax.get_ylim()
     assert ylo > yhi  # first oscillator (row 0) on top
     assert "oscillator" not in ax.get_title()  # the ticks name them
-    _, ax, art = plotting.plot_stick_class_strips(ds)  # default: first 4
+    with pytest.warns(UserWarning, match="first 4 of 5"):
+        _, ax, art = plotting.plot_stick_class_strips(ds)  # default: first 4
     assert art["oscillators"] == [1, 2, 3, 4] and len(_ytick_texts(ax)) == 4
     np.testing.assert_array_equal(
         _mesh_codes(art["mesh"]), _expected_strips(ds, "stick_class", [1, 2, 3, 4], 5)
@@ -962,7 +964,8 @@ def test_phase_portrait_three_oscillators():
 
 def test_phase_portrait_chain_defaults_and_wrapping():
     traj = make_trajectory(n_osc=6)
-    fig, axes, art = plotting.plot_phase_portrait(traj)  # default: the first 4
+    with pytest.warns(UserWarning, match=r"first 4 of 6 .*oscillator=\["):
+        fig, axes, art = plotting.plot_phase_portrait(traj)  # default: the first 4
     assert len(axes) == 4 and list(art) == [1, 2, 3, 4] and len(fig.axes) == 4
     fig, axes, art = plotting.plot_phase_portrait(traj, list(range(1, 7)))
     assert len(axes) == 6 and len(fig.axes) == 6  # 2 rows of at most 4, spare axes removed
@@ -990,7 +993,8 @@ def test_single_mass_trajectory():
 
 def test_time_series_any_oscillators():
     traj = make_trajectory(n_osc=6)
-    _, _, art = plotting.plot_time_series(traj, variable="velocity")
+    with pytest.warns(UserWarning, match="first 4 of 6"):
+        _, _, art = plotting.plot_time_series(traj, variable="velocity")
     assert [k for k in art if isinstance(k, int)] == [1, 2, 3, 4]  # default: first 4
     for osc in (1, 2, 3, 4):
         np.testing.assert_array_equal(art[osc].get_ydata(), traj.velocity.sel(oscillator=osc))

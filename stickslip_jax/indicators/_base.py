@@ -14,8 +14,6 @@ orbit test (``"orbit"``), the 0-1 test (``"zero_one"``) and the orbit-diagram ma
 with their periodicity (``"maxima"``); a user's subclass is used as it is.
 """
 
-from __future__ import annotations
-
 import abc
 import dataclasses
 import math
@@ -159,7 +157,7 @@ class AbstractIndicator(eqx.Module):
     uses_twin: eqx.AbstractClassVar[bool]
 
     @abc.abstractmethod
-    def resolve(self, *, t_transient: float, t_end: float, dtype: np.dtype) -> AbstractIndicator:
+    def resolve(self, *, t_transient: float, t_end: float, dtype: np.dtype) -> "AbstractIndicator":
         """Check the options and fill the defaults; floats as arrays of ``dtype``."""
 
     @abc.abstractmethod

@@ -18,8 +18,6 @@ they work on any subclass: the built-in systems of ``stickslip_jax.models`` and 
 user's own.
 """
 
-from __future__ import annotations
-
 import abc
 import dataclasses
 from collections.abc import Mapping
@@ -97,8 +95,12 @@ class AbstractFriction(eqx.Module):
 
     Example, a user's own law written in a notebook cell::
 
+        from typing import ClassVar
+
         class Linear(models.AbstractFriction):
-            parameter_info = {"mu": models.ParameterInfo("friction level", "N", lower=0)}
+            parameter_info: ClassVar = {
+                "mu": models.ParameterInfo("friction level", "N", lower=0)
+            }
             mu: float = 1.0
 
             def static_limit(self):
@@ -115,11 +117,11 @@ class AbstractFriction(eqx.Module):
         _check_fields(self, self.parameter_info)
 
     @abc.abstractmethod
-    def static_limit(self) -> Float[Array, ...]:
+    def static_limit(self) -> Float[Array, "..."]:
         """The largest static friction force ``F_s`` [N] (0: a frictionless contact)."""
 
     @abc.abstractmethod
-    def __call__(self, w: Float[ArrayLike, ...], s=None) -> Float[Array, ...]:
+    def __call__(self, w: Float[ArrayLike, "..."], s=None) -> Float[Array, "..."]:
         """The kinetic friction force ``T(w, s)`` [N]; ``s = None`` means ``sign(w)``."""
 
 

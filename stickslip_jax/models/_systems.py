@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._base import AbstractBeltSystem, AbstractForce, AbstractFriction, per_mass
+from ._forces import CubicSpring, HarmonicForcing
 from ._friction import Coulomb, CubicFriction, InverseVelocity
 from ._parameters import ParameterInfo
 
@@ -34,7 +35,7 @@ _COULOMB = Coulomb()
 _INVERSE = InverseVelocity()
 
 
-def _forces_tuple(forces) -> tuple[AbstractForce, ...]:
+def _forces_tuple(forces, n: int) -> tuple[AbstractForce, ...]:
     if forces is None:
         return ()
     forces = tuple(forces) if isinstance(forces, tuple | list) else (forces,)
@@ -43,6 +44,11 @@ def _forces_tuple(forces) -> tuple[AbstractForce, ...]:
             raise TypeError(
                 "`forces` must be stickslip_jax.models.AbstractForce instances (e.g. "
                 f"models.HarmonicForcing(F=0.3)), got {f!r}."
+            )
+        if isinstance(f, HarmonicForcing | CubicSpring) and f.mass is not None and f.mass > n:
+            raise ValueError(
+                f"{type(f).__name__}(mass={f.mass}) acts on mass {f.mass}, but the system "
+                f"has {n} mass(es): use 1 .. {n}, or mass=None for every mass."
             )
     return forces
 
@@ -198,7 +204,7 @@ class SingleMassBelt(AbstractBeltSystem):
         self.friction_law = _friction_arg(friction, 1)
         if isinstance(self.friction_law, tuple):
             (self.friction_law,) = self.friction_law
-        self.forces = _forces_tuple(forces)
+        self.forces = _forces_tuple(forces, 1)
 
     @property
     def n(self) -> int:
@@ -292,7 +298,7 @@ class SpringBlockChain(AbstractBeltSystem):
         self.c = _scalar_or_tuple("c", c, self.blocks)
         self.k_c = _scalar_or_tuple("k_c", k_c, self.blocks - 1)
         self.friction_law = _friction_arg(friction, self.blocks)
-        self.forces = _forces_tuple(forces)
+        self.forces = _forces_tuple(forces, self.blocks)
 
     @property
     def n(self) -> int:
@@ -368,7 +374,7 @@ class BeltSystem(AbstractBeltSystem):
         self.v0 = v0
         self.m = _scalar_or_tuple("m", m, n)
         self.friction_law = _friction_arg(friction, n)
-        self.forces = _forces_tuple(forces)
+        self.forces = _forces_tuple(forces, n)
         if initial is None:
             initial = (0.01, 0.0) * n
         initial = tuple(float(v) for v in np.asarray(initial, np.float64).reshape(-1))

@@ -7,8 +7,6 @@ same way (``RESULTS.event_occurred``) without the event's state in the loop
 (benchmarks/RESULTS.md, section V).
 """
 
-from __future__ import annotations
-
 import diffrax
 import equinox as eqx
 import jax.numpy as jnp

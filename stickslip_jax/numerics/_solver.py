@@ -9,8 +9,6 @@ therefore reductions accumulated inside the solver loop: no trajectory is stored
 memory does not grow with the time horizon.
 """
 
-from __future__ import annotations
-
 import abc
 from typing import Any, ClassVar
 

@@ -28,8 +28,9 @@ and ``simulate``, whose ``oscillator`` coordinate is ``1..n``) and depend on num
 and matplotlib; no module of this package imports jax or the rest of ``stickslip_jax``.
 Every ``oscillator=`` / ``oscillators=`` argument takes values of the ``oscillator``
 coordinate and raises a ``ValueError`` naming the argument otherwise; multi-panel plots
-show at most the first 4 oscillators unless told which.  Every function accepts an
-existing ``ax`` and otherwise creates a new figure with :func:`matplotlib.pyplot.subplots`;
+show at most the first 4 oscillators unless told which (and warn when that leaves
+some out).  Every function accepts an existing ``ax`` and otherwise creates a new
+figure with :func:`matplotlib.pyplot.subplots`;
 it returns a :class:`PlotResult` ``(fig, ax, artists)`` so that callers (and tests) can
 inspect what was drawn.
 

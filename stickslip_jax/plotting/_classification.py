@@ -156,8 +156,9 @@ def plot_classification(
         no other swept dimension of size > 1 the strips are drawn.
     oscillators : int or sequence of int, optional
         Oscillators to show, in this order.  Default: all when there are at most 4,
-        otherwise only the **first 4** (pass e.g. ``oscillators=[1, 10, 20]`` or
-        ``oscillators=list(ds.oscillator.values)`` for others).
+        otherwise only the **first 4**, with a ``UserWarning`` (pass e.g.
+        ``oscillators=[1, 10, 20]`` or ``oscillators=list(ds.oscillator.values)`` for
+        others).
     show_brief : bool, optional
         Crosses of condition (5) on the stick-class panels; by default drawn when
         ``brief_stick`` is present.

@@ -6,6 +6,7 @@ Nothing here draws a figure; the helpers format labels, check Datasets and resol
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Hashable, Sequence
 from numbers import Real
 from typing import Any, NamedTuple
@@ -183,16 +184,28 @@ def resolve_oscillators(
 ) -> list[Any]:
     """The oscillator labels selected by ``value`` (a label, a sequence of labels or None).
 
-    ``None`` selects all of ``available``, at most the first ``default_max`` of them.
-    Every label must be in ``available``; otherwise a ``ValueError`` names the argument
-    ``arg`` and lists the choices.  The labels are returned as spelled in ``available``
-    (so that ``1.0`` selects the integer coordinate value ``1``).
+    ``None`` selects all of ``available``, at most the first ``default_max`` of them
+    (with a ``UserWarning`` naming ``arg`` when that leaves some out, unless
+    ``default_max`` is 1). Every label must be in ``available``; otherwise a
+    ``ValueError`` names the argument ``arg`` and lists the choices.  The labels are
+    returned as spelled in ``available`` (so that ``1.0`` selects the integer
+    coordinate value ``1``).
     """
     available = list(available)
     if not available:
         raise ValueError(f"{arg}: the Dataset has no {OSC_DIM!r} dimension")
     if value is None:
-        return available if default_max is None else available[:default_max]
+        if default_max is None or len(available) <= default_max:
+            return available
+        if default_max > 1:  # one oscillator by default (a phase portrait) is no surprise
+            warnings.warn(
+                f"showing the first {default_max} of {len(available)} oscillators "
+                f"({', '.join(map(str, available[:default_max]))}); pass {arg}=[...] to "
+                f"choose others, e.g. {arg}={available[-default_max:]!r}",
+                UserWarning,
+                stacklevel=3,
+            )
+        return available[:default_max]
     wanted = [value] if is_label(value) or isinstance(value, str) else value
     try:
         wanted = list(wanted)

@@ -42,7 +42,7 @@ def plot_chaos_strips(
         must have size 1), with ``chaotic`` and ``status``.
     oscillators : int or sequence of int, optional
         Oscillators to draw, one strip each, top to bottom in the given order (default:
-        all when there are at most 4, else the first 4).
+        all when there are at most 4, else the first 4 and a ``UserWarning``).
     x : hashable, optional
         The swept dimension (default ``v0`` if swept, else the first swept dimension).
     ax, title, legend, legend_counts

@@ -135,7 +135,7 @@ def plot_phase_portrait(
     oscillator : int or sequence of int, optional
         A value of the ``oscillator`` coordinate (one panel) or a list of them (one
         panel each, in that order).  By default all oscillators when there are at most
-        4, otherwise the first 4.
+        4, otherwise the first 4 (with a ``UserWarning``).
     ax : Axes or sequence of Axes, optional
         Where to draw: one Axes per oscillator drawn.  By default a new figure with the
         panels side by side (rows of at most 4).
