@@ -4,6 +4,7 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import xarray as xr
 
@@ -128,8 +129,26 @@ def test_three_axes_skip_the_map(tmp_path, capsys):
         assert float(ds.T01) == 29.43
 
 
-def test_a_long_chain_maps_its_first_blocks(tmp_path, capsys):
-    """Five blocks: the map draws the first four and says so; the file has all five."""
+def test_a_long_chain_maps_its_first_blocks(monkeypatch, tmp_path, capsys):
+    """Five blocks: the map draws the first four and says so; the file has all five.
+    (A stand-in for ``classify_grid``: the map and the file, not the solver, are
+    tested here.)"""
+
+    def five_blocks(system, *, v0, delta, **kwargs):
+        assert system.n == 5
+        shape = (v0.size, delta.size, 5)
+        flags = {"flag_values": np.arange(5, dtype=np.int8), "flag_meanings": "a b c d e"}
+        return xr.Dataset(
+            {
+                "chaotic": (("v0", "delta", "oscillator"), np.zeros(shape, np.int8)),
+                "stick_class": (("v0", "delta", "oscillator"), np.ones(shape, np.int8), flags),
+                "brief_stick": (("v0", "delta", "oscillator"), np.zeros(shape, np.int8)),
+                "status": (("v0", "delta"), np.zeros(shape[:2], np.int8)),
+            },
+            coords={"v0": v0, "delta": delta, "oscillator": np.arange(1, 6)},
+        )
+
+    monkeypatch.setattr(ss, "classify_grid", five_blocks)
     argv = ["--model", "chain", "--blocks", "5", "--grid", "v0=0.4,0.8", "--grid", "delta=3"]
     assert main([*argv, "--output", str(tmp_path), "--no-progress"]) == 0
     out = capsys.readouterr().out
