@@ -192,6 +192,29 @@ def test_gradients_of_the_coulomb_cycle_are_analytic():
         jax.grad(lambda kin: ss.amplitudes(v0, system=system, kinetic=kin, **start)[0])(1.2)
 
 
+def test_a_frictionless_contact_has_amplitudes_and_gradients():
+    """``Coulomb(static=0, kinetic=0)`` (a frictionless contact) under forcing: the
+    amplitude and ``dA/dF`` of the smooth path against the exact solution (its plateau
+    switch divided 0 by 0 and gave NaN)."""
+    import jax
+
+    law = models.Coulomb(static=0.0, kinetic=0.0)
+    forcing = models.HarmonicForcing(F=0.3, Omega=0.8)
+    system = models.SingleMassBelt(k=1.0, c=0.1, friction=law, forces=forcing)
+    window = {"t_end": 40.0, "t_transient": 20.0}
+
+    def exact(F):
+        return T.reference_indicators(models.with_parameters(system, {"F": F}), **window)["A"]
+
+    amplitude = ss.amplitudes(system=system, **window)
+    np.testing.assert_allclose(np.asarray(amplitude), exact(0.3), rtol=1e-6)
+    grad = jax.grad(lambda F: ss.amplitudes(F=F, system=system, **window)[0])(0.3)
+    h = 1e-4
+    np.testing.assert_allclose(
+        float(grad), (exact(0.3 + h) - exact(0.3 - h))[0] / (2 * h), rtol=1e-4
+    )
+
+
 def test_stribeck_sensitivity_against_exact_differences():
     """``dA/dv_s`` of a Stribeck oscillator by forward mode (``sensitivity_map``) against
     central differences of the exact solution."""

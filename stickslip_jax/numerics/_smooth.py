@@ -61,8 +61,11 @@ def smooth_state_size(system: AbstractBeltSystem) -> int:
 
 
 def _held(system: AbstractBeltSystem, force, limit):
-    width = FORCE_WIDTH * jnp.maximum(limit, jnp.finfo(force.dtype).tiny)
-    return 0.5 * (1 - jnp.tanh((jnp.abs(force) - limit) / width))
+    """``1/2 (1 - tanh((|F| - F_s) / (gamma F_s)))``; 0 for a frictionless contact
+    (``F_s = 0``: nothing holds it; a width of ``gamma * 0`` made this 0/0)."""
+    holds = limit > 0
+    width = FORCE_WIDTH * jnp.where(holds, limit, 1.0)  # no 0/0 in the value or gradient
+    return jnp.where(holds, 0.5 * (1 - jnp.tanh((jnp.abs(force) - limit) / width)), 0.0)
 
 
 def smooth_initial_state(system: AbstractBeltSystem, q0: Float[Array, " 2n"]) -> Array:
