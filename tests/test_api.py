@@ -82,6 +82,22 @@ def test_global_attrs_are_netcdf_safe(small):
     assert "Awrejcewicz" in small.attrs["references"]
 
 
+def test_the_attributes_tell_two_structures_apart(small):
+    """The laws, forces (and their static ``mass``) and fixed matrices are in the
+    attributes: two chains forced on different blocks gave identical attributes."""
+    from stickslip_jax import models
+
+    assert small.attrs["system_template"].startswith("TwoMassBelt( v0=0.0, T01=0.0")
+
+    stiffness = [[2.0, -1.0], [-1.0, 2.0]]
+    forcing = models.HarmonicForcing(F=0.5, mass=2)
+    out = ss.simulate(models.BeltSystem(stiffness, forces=forcing), t_end=1.0)
+    template = out.attrs["system_template"]
+    assert "friction_law=Coulomb(" in template and "HarmonicForcing(" in template
+    assert "mass=2" in template
+    assert json.loads(out.attrs["config_json"])["system_structure"]["data"][0] == stiffness
+
+
 def test_netcdf_round_trip(small, tmp_path):
     path = tmp_path / "grid.nc"
     small.to_netcdf(path)

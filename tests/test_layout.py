@@ -164,3 +164,29 @@ def test_every_imported_package_is_declared():
 def test_no_reads_of_diffrax_privates():
     for path in _modules():
         assert "._value" not in path.read_text(), path
+
+
+def test_the_docs_name_modules_and_objects_that_exist():
+    """Every ``stickslip_jax.x.y`` the README, the benchmarks' README and the notebooks
+    name can be imported (notebook 03 named a module that had moved)."""
+    import importlib
+    import re
+
+    files = [ROOT / "README.md", ROOT / "benchmarks" / "README.md"]
+    files += [*sorted((ROOT / "notebooks").glob("*.ipynb")), ROOT / "notebooks" / "README.md"]
+    missing = []
+    for path in files:
+        for name in set(re.findall(r"\bstickslip_jax(?:\.[A-Za-z_]\w*)+", path.read_text())):
+            parts = name.split(".")
+            for i in range(len(parts), 0, -1):
+                try:
+                    obj = importlib.import_module(".".join(parts[:i]))
+                    break
+                except ImportError:
+                    continue
+            try:
+                for attr in parts[i:]:
+                    obj = getattr(obj, attr)
+            except AttributeError:
+                missing.append((path.name, name))
+    assert not missing, missing

@@ -234,6 +234,42 @@ def test_the_documented_recipe_for_a_law_works():
         Forgotten()
 
 
+def test_a_users_continuous_law_declares_it():
+    """A user's law with ``F_s = T(0+)`` declares ``continuous_at_breakaway``: the
+    smooth path drops its plateau state and the amplitudes are the built-in law's (same
+    formula); a false declaration is refused."""
+    from stickslip_jax.numerics._smooth import smooth_state_size
+
+    class MyStribeck(models.AbstractFriction):
+        continuous_at_breakaway: ClassVar[bool] = True
+        parameter_info: ClassVar = {"static": models.ParameterInfo("static", "N", lower=0)}
+        static: float = 1.0
+
+        def static_limit(self):
+            return jnp.asarray(self.static)
+
+        def __call__(self, w, s=None):
+            s = jnp.sign(w) if s is None else s
+            return s * (0.5 + 0.5 * self.static * jnp.exp(-((w / 0.2) ** 2)))
+
+    class Wrong(MyStribeck):
+        def __call__(self, w, s=None):
+            return 0.9 * super().__call__(w, s)
+
+    mine = models.SingleMassBelt(friction=MyStribeck(static=1.0))
+    builtin = models.SingleMassBelt(friction=models.Stribeck(static=1.0, kinetic=0.5, v_s=0.2))
+    assert smooth_state_size(mine) == 2 == smooth_state_size(builtin)
+    window = {"t_end": 30.0, "t_transient": 15.0}
+    np.testing.assert_allclose(
+        np.asarray(ss.amplitudes(system=mine, **window)),
+        np.asarray(ss.amplitudes(system=builtin, **window)),
+        rtol=1e-9,
+    )
+    with pytest.raises(ValueError, match="declares continuous_at_breakaway"):
+        ss.amplitudes(system=models.SingleMassBelt(friction=Wrong()), **window)
+    assert smooth_state_size(models.SingleMassBelt(friction=_Linear())) == 3  # default
+
+
 def test_users_law_and_system():
     system = _Pendulums(count=2)
     assert list(system.parameters()) == ["v0", "k", "mu"]

@@ -381,6 +381,55 @@ def test_chaos_probability_map(oscillator):
         plotting.plot_chaos_probability_map(make_grid())
 
 
+def test_chaos_probability_strips_of_a_1d_sweep():
+    ds = _with_probability(make_grid(v0=V0_1D, T01=29.43, n_osc=3))
+    fig, ax, art = plotting.plot_chaos_probability_map(ds)
+    assert art["oscillators"] == [1, 2, 3]
+    # one row per oscillator along the sorted v0, NaN where the integration failed
+    sel = ds.sortby("v0")
+    ok = (sel.status == 0).values
+    expected = np.where(ok, sel.chaos_probability.transpose("oscillator", "v0").values, np.nan)
+    np.testing.assert_array_equal(_mesh_codes(art["mesh"]), expected)
+    coords = art["mesh"].get_coordinates()
+    np.testing.assert_allclose(coords[0, :, 0], [0.125, 0.375, 0.75, 1.25, 1.75, 2.5, 3.5])
+    assert _ytick_texts(ax) == ["oscillator 1", "oscillator 2", "oscillator 3"]
+    ylo, yhi = ax.get_ylim()
+    assert ylo > yhi  # first oscillator on top, as in plot_chaos_strips
+    # circles at (v0, row) of the uncertain verdicts of the ok points
+    expected_circles = sorted(
+        (float(v), float(row))
+        for row, osc in enumerate((1, 2, 3))
+        for v, verdict, good in zip(
+            sel.v0.values, sel.chaos_verdict.sel(oscillator=osc).values, ok, strict=True
+        )
+        if verdict == 1 and good
+    )
+    got = sorted(map(tuple, art["uncertain"].get_offsets().tolist()))
+    assert got == expected_circles and len(got) >= 1
+    poly = art["failed"]
+    assert isinstance(poly, PolyCollection) and len(poly.get_paths()) == 3 * int((~ok).sum())
+    assert art["colorbar"] is not None
+    assert "chaos probability" in ax.get_title() and "T01 = 29.43 N" in ax.get_title()
+    assert "oscillator" not in ax.get_title()  # the ticks name them
+    fig.canvas.draw()
+    # a chosen order, a single strip, the first 4 of 5 by default, as the strip plots do
+    _, ax, art = plotting.plot_chaos_probability_map(ds, [3, 1])
+    assert _ytick_texts(ax) == ["oscillator 3", "oscillator 1"]
+    np.testing.assert_array_equal(_mesh_codes(art["mesh"]), expected[[2, 0]])
+    _, ax, art = plotting.plot_chaos_probability_map(ds, 2, legend=False)
+    np.testing.assert_array_equal(_mesh_codes(art["mesh"]), expected[[1]])
+    assert "oscillator 2: chaos probability" in ax.get_title()
+    five = _with_probability(make_grid(v0=V0_1D, T01=29.43, n_osc=5))
+    with pytest.warns(UserWarning, match="first 4 of 5"):
+        _, _, art = plotting.plot_chaos_probability_map(five)
+    assert art["oscillators"] == [1, 2, 3, 4]
+    with pytest.raises(ValueError, match=r"^oscillator=7 not available"):
+        plotting.plot_chaos_probability_map(ds, 7)
+    # a 2-D section still takes a single oscillator
+    with pytest.raises(ValueError, match="must be a single oscillator"):
+        plotting.plot_chaos_probability_map(_with_probability(make_grid()), [1, 2])
+
+
 def test_chaos_map_image_and_edges():
     ds = make_grid(v0=(0.5, 1.0, 2.0), T01=(1.0, 2.0, 4.0, 8.0))  # non-uniform coordinates
     _, _, artists = plotting.plot_chaos_map(ds, 1, title="")
@@ -457,6 +506,26 @@ def test_missing_and_extra_dimensions_raise():
     # after selecting the section, the 3-D sweep plots fine
     _, _, art = plotting.plot_chaos_map(ds3.sel(T02=19.62), y="T01")
     assert _mesh_codes(art["mesh"]).shape == (4, 5)
+
+
+def test_map_of_a_1d_sweep_names_the_variable_and_the_strip_function():
+    one_d = make_grid(v0=V0_1D, T01=29.43, n_osc=3)
+    calls = {
+        "chaotic": (plotting.plot_chaos_congruence, "plot_chaos_strips"),
+        "chaotic ": (plotting.plot_chaos_map, "plot_chaos_strips"),
+        "stick_class": (plotting.plot_stick_class_map, "plot_stick_class_strips"),
+    }
+    for var, (func, strips) in calls.items():
+        with pytest.raises(ValueError) as err:
+            func(one_d)
+        msg = str(err.value)
+        assert f"'{var.strip()}' has only one swept dimension ('v0')" in msg, msg
+        assert strips in msg and "chaotic0" not in msg
+    # the congruence map names the user's variable in the other grid errors too
+    with pytest.raises(ValueError, match=r"^x='k2' is not a swept dimension of 'chaotic';"):
+        plotting.plot_chaos_congruence(make_grid(), x="k2")
+    with pytest.raises(ValueError, match=r"^y='T02' is not a swept dimension of 'chaotic' "):
+        plotting.plot_chaos_congruence(make_grid(), y="T02")
 
 
 def test_missing_cells_are_left_blank():
@@ -623,6 +692,25 @@ def test_time_series():
     fig.canvas.draw()
 
 
+def test_time_series_of_the_stuck_flag():
+    traj = make_trajectory()
+    traj["stuck"].attrs["long_name"] = "mass stuck to the belt"  # as simulate writes it
+    _, ax, art = plotting.plot_time_series(traj, variable="stuck")
+    assert ax.get_ylabel() == "mass stuck to the belt"  # no repeated name, no "[1]"
+    np.testing.assert_array_equal(ax.get_yticks(), [0, 1])
+    assert _ytick_texts(ax) == ["slipping", "stuck"]
+    assert art[1].get_drawstyle() == "steps-post"
+    # a name that is not a word of long_name is kept; units "1" of a non-flag are kept
+    traj["stuck"].attrs["long_name"] = "stick state"
+    assert plotting.plot_time_series(traj, variable="stuck")[1].get_ylabel() == "stick state stuck"
+    traj["ratio"] = (
+        traj["stuck"].dims,
+        0.5 * traj["stuck"].values,
+        {"long_name": "ratio", "units": "1"},
+    )
+    assert plotting.plot_time_series(traj, variable="ratio")[1].get_ylabel() == "ratio [1]"
+
+
 # ---------------------------------------------------------------------------------------
 # any number of oscillators
 # ---------------------------------------------------------------------------------------
@@ -723,6 +811,7 @@ def test_classification_five_oscillators_selection():
     assert axes.shape == (2, 3) and art["oscillators"] == [5, 2, 4]
     assert set(art) == {
         "oscillators",
+        "note",
         *(f"{kind}{osc}" for kind in ("chaos", "stick") for osc in (5, 2, 4)),
         "chaos_legend",
         "stick_legend",
@@ -736,6 +825,40 @@ def test_classification_five_oscillators_selection():
     _, axes, art = plotting.plot_classification(ds, oscillators=3)  # a single label
     assert axes.shape == (2, 1) and art["oscillators"] == [3]
     fig.canvas.draw()
+
+
+@pytest.mark.parametrize("one_d", [False, True])
+def test_classification_says_which_oscillators_it_leaves_out(one_d):
+    ds = make_grid(v0=V0_1D, T01=29.43, n_osc=5) if one_d else make_grid(n_osc=5)
+    with pytest.warns(UserWarning, match="first 4 of 5"):
+        fig, _, art = plotting.plot_classification(ds)
+    assert fig.get_suptitle().startswith("oscillators 1-4 of 5")
+    assert art["note"] is not None and art["note"].get_text() == fig.get_suptitle()
+    fig, _, _ = plotting.plot_classification(ds, oscillators=[5, 2])
+    assert fig.get_suptitle().startswith("oscillators 5, 2 of 5")
+    fig, _, _ = plotting.plot_classification(ds, oscillators=3)
+    assert fig.get_suptitle().startswith("oscillator 3 of 5")
+    fig, _, art = plotting.plot_classification(ds, oscillators=[1, 2, 3, 4, 5])
+    assert fig.get_suptitle() == "" and art["note"] is None  # all shown: no note
+    fig, _, art = plotting.plot_classification(make_grid(n_osc=3))
+    assert fig.get_suptitle() == "" and art["note"] is None
+
+
+def test_long_axis_labels_are_wrapped_to_fit_the_panels():
+    long_name = "velocity-weakening coefficient (every contact)"
+    ds = make_grid(n_osc=4).rename(T01="delta")
+    ds["delta"].attrs = {"long_name": long_name, "units": "s m-1"}
+    fig, axes, _ = plotting.plot_classification(ds)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    for ax in axes.ravel():
+        # wrapped between words (not after the hyphen), nothing lost
+        assert ax.get_ylabel() == "velocity-weakening coefficient (every\ncontact) delta [s m-1]"
+        label = ax.yaxis.label.get_window_extent(renderer)
+        assert label.height <= ax.get_window_extent(renderer).height  # not clipped
+        assert label.x0 >= 0
+    # short labels stay on one line
+    assert axes[0, 0].get_xlabel() == "belt velocity v0 [m s-1]"
 
 
 def test_classification_one_oscillator_2d():

@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 import xarray as xr
+from matplotlib.collections import PolyCollection
 from test_plotting import _mesh_codes, plotting
 
 MEANINGS = ["no_maxima", *(f"period_{p}" for p in range(1, 11)), "aperiodic_regular", "chaotic"]
@@ -81,7 +82,7 @@ def test_orbit_diagram_without_twin_and_errors():
     _, _, artists = plotting.plot_orbit_diagram(ds.drop_vars("chaotic"), chaotic=False)
     assert artists["chaotic"] is None and len(artists["regular"].get_offsets()) == 6
     with pytest.raises(ValueError, match="chaotic"):
-        plotting.plot_orbit_diagram(ds.drop_vars("chaotic"))
+        plotting.plot_orbit_diagram(ds.drop_vars("chaotic"), chaotic=True)
     with pytest.raises(ValueError, match="maxima"):
         plotting.plot_orbit_diagram(ds.drop_vars("maxima"))
     with pytest.raises(ValueError, match="T01"):
@@ -90,6 +91,47 @@ def test_orbit_diagram_without_twin_and_errors():
         plotting.plot_orbit_diagram(ds, "k1")
     with pytest.raises(ValueError, match="oscillator"):
         plotting.plot_orbit_diagram(ds, "v0", 3)
+
+
+def test_orbit_diagram_default_uses_chaotic_only_when_present():
+    """``indicators="maxima"`` alone gives no ``chaotic``: the default call still draws."""
+    ds = make_orbits(n_osc=1).drop_vars("chaotic")
+    _, _, artists = plotting.plot_orbit_diagram(ds)
+    assert artists["chaotic"] is None
+    # every finite maximum of the ok points: 1, 2 and 3 maxima at v0 = 1, 2, 2.5
+    got = sorted(map(tuple, artists["regular"].get_offsets().tolist()))
+    assert got == [(1.0, 0.0), (2.0, 1.0), (2.0, 1.0), (2.5, 2.0), (2.5, 2.0), (2.5, 2.0)]
+    assert artists["regular"].get_label() == "maxima"
+    # with ``chaotic`` present the default colours by the twin test, as chaotic=True does
+    _, _, coloured = plotting.plot_orbit_diagram(make_orbits(n_osc=1))
+    np.testing.assert_array_equal(coloured["chaotic"].get_offsets()[:, 0], [2.0, 2.0])
+
+
+@pytest.mark.parametrize("chaotic", [None, False])
+def test_orbit_diagram_marks_failed_points_on_the_full_axis(chaotic):
+    """The failed last point (v0 = 3) keeps its place: a hatched band over its cell, the
+    x axis over the cells of all 4 points, a legend entry; its maxima draw no dots."""
+    ds = make_orbits()
+    ds["maxima"][-1, :, :, 0] = 99.0  # a failed point's maxima are not to be trusted
+    ds = ds.isel(v0=[2, 3, 0, 1])  # unsorted on purpose
+    _, ax, artists = plotting.plot_orbit_diagram(ds, chaotic=chaotic)
+    # cells of v0 = 1, 2, 2.5, 3: edges at the midpoints, half a spacing beyond the ends
+    np.testing.assert_allclose(ax.get_xlim(), (0.5, 3.25))
+    bands = artists["failed"]
+    assert isinstance(bands, PolyCollection) and len(bands.get_paths()) == 1
+    verts = bands.get_paths()[0].vertices
+    np.testing.assert_allclose([verts[:, 0].min(), verts[:, 0].max()], [2.75, 3.25])
+    np.testing.assert_allclose([verts[:, 1].min(), verts[:, 1].max()], [0.0, 1.0])  # full height
+    r, g, b, _ = bands.get_facecolor()[0]
+    assert bands.get_hatch() and r == g == b and r > 0.7  # light grey and hatched
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "failed (status != 0) (1)" in labels
+    dots = [artists["regular"]] + ([artists["chaotic"]] if artists["chaotic"] else [])
+    xs = np.concatenate([d.get_offsets()[:, 0] for d in dots])
+    assert 3.0 not in xs and not np.any(np.concatenate([d.get_offsets()[:, 1] for d in dots]) == 99)
+    # nothing failed: no band
+    ok = make_orbits().assign(status=lambda d: d.status * 0)
+    assert plotting.plot_orbit_diagram(ok, chaotic=chaotic)[2]["failed"] is None
 
 
 def test_periodicity_map_2d_codes_and_legend():

@@ -215,6 +215,27 @@ def test_a_frictionless_contact_has_amplitudes_and_gradients():
     )
 
 
+def test_a_narrow_smoothing_keeps_the_chain_gradients():
+    """``smoothing=1e-6`` alone (the tolerance follows it down to 1e-11): ``dA/dv0`` of
+    a 3-block chain against central differences of the exact solution (at the fixed
+    1e-10 the sensitivities through the layer were 2-11 % off, with the amplitude
+    right)."""
+    import jax
+
+    chain = _chain(3)
+    window = {"t_end": 40.0, "t_transient": 20.0}
+
+    def exact(v0):
+        return T.reference_indicators(models.with_parameters(chain, {"v0": v0}), **window)["A"]
+
+    h = 1e-5
+    fd = (exact(1.2 + h) - exact(1.2 - h)) / (2 * h)
+    grad = jax.jacfwd(
+        lambda v: ss.amplitudes(v, system=chain, smoothing=1e-6, adjoint="forward", **window)
+    )(1.2)
+    np.testing.assert_allclose(np.asarray(grad), fd, rtol=1e-2)
+
+
 def test_stribeck_sensitivity_against_exact_differences():
     """``dA/dv_s`` of a Stribeck oscillator by forward mode (``sensitivity_map``) against
     central differences of the exact solution."""

@@ -17,14 +17,20 @@ __all__ = [
     "DEFAULT_SMOOTHING",
     "NEWTON_ATOL",
     "NEWTON_RTOL",
+    "TOL_PER_SMOOTHING",
     "AmplitudeConfig",
+    "default_tolerance",
     "make_config",
 ]
 
 #: Default half-width ``eps`` [m/s] of the ``tanh`` friction smoothing.
 DEFAULT_SMOOTHING: float = 1e-5
-#: Default relative/absolute tolerance of the implicit solve (float64).
+#: Default relative/absolute tolerance of the implicit solve (float64) at the default
+#: smoothing; a narrower smoothing ``eps`` gets ``TOL_PER_SMOOTHING * eps`` (see
+#: :func:`default_tolerance`).
 DEFAULT_GRAD_TOL: float = 1e-10
+#: The default tolerance per unit of smoothing width [s/m]: ``1e-10`` at ``eps = 1e-5``.
+TOL_PER_SMOOTHING: float = 1e-5
 #: Default sampling step [s] of the analysis window.
 DEFAULT_DT_SAMPLE: float = 0.01
 #: Default maximum number of solver steps.
@@ -49,6 +55,16 @@ class AmplitudeConfig(eqx.Module):
     adjoint: str = eqx.field(static=True)
     measure: str = eqx.field(static=True)
     softness: float = eqx.field(static=True)
+
+
+def default_tolerance(smoothing: float) -> float:
+    """``rtol = atol`` used when none is given: ``min(1e-10, 1e-5 s/m * eps)``.
+
+    The sensitivities through the sticking layer need the tolerance to shrink with its
+    width: on a 3-block chain (``InverseVelocity(1, 1)``, ``v0 = 1.2``) ``eps = 1e-6`` at
+    ``1e-10`` gave ``dA_1/dv0`` 77 % off (0.6 % at ``1e-11``), with the amplitude right.
+    """
+    return min(DEFAULT_GRAD_TOL, float(f"{TOL_PER_SMOOTHING * smoothing:.12g}"))
 
 
 def make_config(
@@ -84,8 +100,8 @@ def make_config(
     smoothing = positive_number("smoothing", smoothing)
     if smoothing >= 1:
         raise ValueError(f"`smoothing` must lie in (0, 1) [m/s], got {smoothing!r}.")
-    rtol = positive_number("rtol", rtol)
-    atol = positive_number("atol", atol)
+    rtol = positive_number("rtol", default_tolerance(smoothing) if rtol is None else rtol)
+    atol = positive_number("atol", default_tolerance(smoothing) if atol is None else atol)
     if not (isinstance(max_steps, int | np.integer) and not isinstance(max_steps, bool)):
         raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
     if max_steps <= 0:

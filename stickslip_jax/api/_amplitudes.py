@@ -113,7 +113,6 @@ from ..numerics import (
 from ._amplitude_options import (
     DEFAULT_DT_SAMPLE,
     DEFAULT_GRAD_MAX_STEPS,
-    DEFAULT_GRAD_TOL,
     DEFAULT_SMOOTHING,
     NEWTON_ATOL,
     NEWTON_RTOL,
@@ -188,8 +187,8 @@ def amplitudes(
     t_transient: float = 60.0,
     dt_sample: float = DEFAULT_DT_SAMPLE,
     smoothing: float = DEFAULT_SMOOTHING,
-    rtol: float = DEFAULT_GRAD_TOL,
-    atol: float = DEFAULT_GRAD_TOL,
+    rtol: float | None = None,
+    atol: float | None = None,
     max_steps: int = DEFAULT_GRAD_MAX_STEPS,
     adjoint: str = "reverse",
     measure: str = "max",
@@ -223,9 +222,11 @@ def amplitudes(
       cubic Hermite interpolant (error ``O(dt_sample^4)``).
     - ``smoothing = 1e-5`` m/s: the width ``eps`` of ``sign(w) ~ tanh(w / eps)``; value
       error ``O(eps)``.
-    - ``rtol = atol = 1e-10``: tolerances of ``diffrax.Kvaerno5`` (Newton root finder)
-      with a ``PIDController``; ``max_steps = 400_000``. Looser tolerances give the
-      value but not the derivative (several percent off at ``1e-8``).
+    - ``rtol = atol = 1e-10`` (``None``: ``min(1e-10, 1e-5 s/m * smoothing)``, so a
+      narrower smoothing gets a tighter tolerance): tolerances of ``diffrax.Kvaerno5``
+      (Newton root finder) with a ``PIDController``; ``max_steps = 400_000``. Looser
+      tolerances give the value but not the derivative (several percent off at
+      ``1e-8``; ``smoothing = 1e-6`` at ``1e-10``: 77 % off on a 3-block chain).
     - ``adjoint``: ``"reverse"`` (``diffrax.RecursiveCheckpointAdjoint``; for
       ``grad``/``jacrev``) or ``"forward"`` (``diffrax.ForwardMode``; for
       ``jacfwd``/``jvp``, cheaper for one to three parameters).

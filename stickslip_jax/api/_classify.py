@@ -35,6 +35,7 @@ __all__ = [
     "PAPER_SECTION_T02",
     "classify_grid",
     "paper_axis",
+    "system_config",
     "system_structure",
 ]
 
@@ -71,6 +72,20 @@ def system_structure(system: AbstractBeltSystem) -> dict:
         "n": int(system.n),
         "template": repr(template),
         "data": data,
+    }
+
+
+def system_config(system: AbstractBeltSystem) -> dict:
+    """The system's entries of a Dataset's configuration: its class and ``n``, its
+    structure as a string (``system_template``: the laws, forces and static fields, every
+    parameter shown as 0.0; the values are the coordinates and ``param_*``) and, in
+    ``config_json`` only, :func:`system_structure` (fixed arrays included)."""
+    structure = system_structure(system)
+    return {
+        "system": type(system).__name__,
+        "n_oscillators": int(system.n),
+        "system_template": " ".join(structure["template"].split()),  # one line
+        "system_structure": structure,
     }
 
 
@@ -238,8 +253,7 @@ def classify_grid(
         bar = Progress(grid.size, enabled=progress, label="classify_grid")
         variables = [*CORE_VARIABLES, *(v for ind in resolved for v in ind.variables())]
         config = {
-            "system": type(system).__name__,
-            "n_oscillators": int(system.n),
+            **system_config(system),
             **{f"param_{k}": v for k, v in grid.scalars.items()},
             "swept": ",".join(grid.axes) if grid.axes else "none",
             **protocol_config(rprot, system.state_names()),

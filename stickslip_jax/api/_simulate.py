@@ -24,6 +24,7 @@ from ..numerics import (
 )
 from ..sweep import BYTES_PER_POINT, Sweep, chunk_size_for, make_grid, run_chunks, template_of
 from ._arguments import Execution, split_arguments, system_argument
+from ._classify import system_config
 
 __all__ = ["simulate"]
 
@@ -190,8 +191,7 @@ def simulate(
         ),
     }
     config = {
-        "system": type(system).__name__,
-        "n_oscillators": int(n),
+        **system_config(system),
         **protocol_config(rprot, system.state_names()),
         **num.config(),
     }

@@ -54,6 +54,14 @@ def flags(meanings: tuple[str, ...]) -> dict:
     }
 
 
+#: What a variable holds at a failed point (``status != 0``), by kind.
+_FAILED_NOTE = {
+    "float": "NaN where status != 0 (a failed point)",
+    "flag": "0 where status != 0 (a failed point: the 0 is no result); select status == 0",
+    "count": "0 where status != 0 (a failed point: the 0 is no result); select status == 0",
+}
+
+
 @dataclasses.dataclass(frozen=True)
 class Variable:
     """A data variable an indicator adds to the Dataset.
@@ -81,6 +89,9 @@ class Variable:
             raise ValueError(f"Variable {self.name!r}: unknown kind {self.kind!r}.")
         if "long_name" not in self.attrs or "units" not in self.attrs:
             raise ValueError(f"Variable {self.name!r} needs `long_name` and `units` attributes.")
+        if self.kind in _FAILED_NOTE:  # CF: where a failed point's placeholder is told
+            extra = {"ancillary_variables": "status", "comment": _FAILED_NOTE[self.kind]}
+            object.__setattr__(self, "attrs", {**extra, **self.attrs})
         if self.trailing is not None:
             ok = (
                 isinstance(self.trailing, tuple)

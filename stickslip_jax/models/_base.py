@@ -21,7 +21,7 @@ user's own.
 import abc
 import dataclasses
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -112,6 +112,13 @@ class AbstractFriction(eqx.Module):
     """
 
     parameter_info: eqx.AbstractClassVar[Mapping[str, ParameterInfo]]
+    #: ``True`` declares ``static_limit() == T(0+, s=1)`` for *every* parameter value
+    #: (the friction is continuous at break-away, as the paper's law, Stribeck and
+    #: inverse velocity are): the classification then skips the break-away drop and the
+    #: smooth path of ``amplitudes`` its plateau state (about 3x faster there). The
+    #: default ``False`` is right for any law, only slower. A law that declares it
+    #: while its values differ is refused by every function that takes its system.
+    continuous_at_breakaway: ClassVar[bool] = False
 
     def __check_init__(self):
         _check_fields(self, self.parameter_info)
@@ -384,3 +391,22 @@ def check_shapes(system: AbstractBeltSystem) -> None:
             raise ValueError(
                 f"{owner}.{method}() must return shape {want} (n = {n} masses), got shape {got}."
             )
+    for law in laws if isinstance(laws, tuple) else (laws,):
+        _check_continuity(law)
+
+
+def _check_continuity(law: AbstractFriction) -> None:
+    """A law declaring ``continuous_at_breakaway`` must have ``F_s = T(0+, 1)`` (at its
+    concrete values; a traced law is not checked)."""
+    if not type(law).continuous_at_breakaway:
+        return
+    limit, at_zero = law.static_limit(), law(jnp.zeros(()), jnp.ones(()))
+    if not (is_concrete(limit) and is_concrete(at_zero)):
+        return
+    limit, at_zero = np.asarray(limit, np.float64), np.asarray(at_zero, np.float64)
+    if np.any(np.abs(limit - at_zero) > 1e-9 * np.maximum(1.0, np.abs(limit))):
+        raise ValueError(
+            f"{type(law).__name__} declares continuous_at_breakaway = True, but its "
+            f"static_limit() {limit} differs from T(0+, s=1) = {at_zero}: remove the "
+            "declaration (the default False is right for any law)."
+        )

@@ -40,6 +40,7 @@ class CubicFriction(AbstractFriction):
     to its minimum ``T0 / 2`` at ``|w| = v*`` [m/s] and rises again beyond.
     """
 
+    continuous_at_breakaway: ClassVar[bool] = True
     parameter_info: ClassVar = {
         "T0": ParameterInfo("maximum static friction force", **_FORCE),
         "vstar": ParameterInfo(
@@ -93,6 +94,7 @@ class Stribeck(AbstractFriction):
     ``viscous`` ``c_v`` [N s/m].
     """
 
+    continuous_at_breakaway: ClassVar[bool] = True
     parameter_info: ClassVar = {
         "static": ParameterInfo("static friction force", **_FORCE),
         "kinetic": ParameterInfo("kinetic (high-speed) friction force", **_FORCE),
@@ -124,6 +126,7 @@ class InverseVelocity(AbstractFriction):
     ``static`` ``F_s`` [N], ``delta`` ``\delta`` [s/m].
     """
 
+    continuous_at_breakaway: ClassVar[bool] = True
     parameter_info: ClassVar = {
         "static": ParameterInfo("static friction force", **_FORCE),
         "delta": ParameterInfo("velocity-weakening coefficient", "s m-1", lower=0.0),
@@ -138,15 +141,15 @@ class InverseVelocity(AbstractFriction):
         return self.static * _sign(w, s) / (1 + self.delta * jnp.abs(w))
 
 
-#: Laws whose static limit equals the kinetic law at ``w -> 0+`` for every parameter
-#: value (``F_s = T(0+, 1)``): the friction is continuous at break-away.
+#: The built-in laws whose static limit equals the kinetic law at ``w -> 0+`` for every
+#: parameter value (``F_s = T(0+, 1)``; they set ``continuous_at_breakaway``).
 CONTINUOUS_LAWS: tuple[type[AbstractFriction], ...] = (CubicFriction, Stribeck, InverseVelocity)
 
 
 def has_static_excess(system) -> bool:
     """Whether a contact of ``system`` may have a static limit above its kinetic law at
-    ``w -> 0+`` (a Coulomb law, or a law not in :data:`CONTINUOUS_LAWS`); decided from
-    the law classes, before tracing."""
+    ``w -> 0+``: a law that does not declare ``continuous_at_breakaway = True`` (Coulomb,
+    or a user's law by default); decided from the law classes, before tracing."""
     laws = system.friction()
     laws = laws if isinstance(laws, tuple) else (laws,)
-    return not all(isinstance(law, CONTINUOUS_LAWS) for law in laws)
+    return not all(type(law).continuous_at_breakaway for law in laws)

@@ -45,6 +45,19 @@ def _count_label(k: int, m: int) -> str:
     return f"{k} of {m} chaotic"
 
 
+def _selection_note(shown: list[Any], available: list[Any]) -> str | None:
+    """``"oscillators 1-4 of 5"`` when ``shown`` leaves some of ``available`` out."""
+    if len(shown) == len(available):
+        return None
+    idx = [available.index(o) for o in shown]
+    if len(shown) > 2 and idx == list(range(idx[0], idx[0] + len(idx))):
+        which = f"{shown[0]}-{shown[-1]}"
+    else:
+        which = ", ".join(map(str, shown))
+    word = "oscillator" if len(shown) == 1 else "oscillators"
+    return f"{word} {which} of {len(available)} (pass oscillators=[...] for others)"
+
+
 def plot_chaos_congruence(
     ds: xr.Dataset,
     oscillators: Any = None,
@@ -85,7 +98,14 @@ def plot_chaos_congruence(
     available = oscillator_values(ds)
     oscs = resolve_oscillators(available, oscillators, arg="oscillators", default_max=None)
     variables = {f"chaotic{i}": select_oscillators(ds, "chaotic", o) for i, o in enumerate(oscs)}
-    grid, x, y, extra = prepare_grid(ds, variables, x, y)
+    grid, x, y, extra = prepare_grid(
+        ds,
+        variables,
+        x,
+        y,
+        name="chaotic",
+        hint="plot_chaos_strips (one strip per oscillator)",
+    )
     vals = np.stack([grid[name].values.astype(float) for name in variables])
     chaotic = vals != 0
     m = len(oscs)
@@ -158,13 +178,16 @@ def plot_classification(
         Oscillators to show, in this order.  Default: all when there are at most 4,
         otherwise only the **first 4**, with a ``UserWarning`` (pass e.g.
         ``oscillators=[1, 10, 20]`` or ``oscillators=list(ds.oscillator.values)`` for
-        others).
+        others).  Whenever fewer oscillators are shown than the Dataset has, the
+        figure's title says which (``"oscillators 1-4 of 5 ..."``).
     show_brief : bool, optional
         Crosses of condition (5) on the stick-class panels; by default drawn when
         ``brief_stick`` is present.
     figsize : (float, float), optional
         Figure size in inches (default 13 x 8.5 for two oscillators, scaled with the
-        number of columns, rows and strips).
+        number of columns, rows and strips).  The function builds its own figure (it
+        takes no ``ax``); draw single panels into axes of your own with
+        :func:`plot_chaos_map`, :func:`plot_stick_class_map` or the strip functions.
 
     Returns
     -------
@@ -174,14 +197,16 @@ def plot_classification(
         ``artists`` maps ``"chaos<k>"`` and ``"stick<k>"`` (oscillator ``k``) to the
         artists dicts of the map panels -- or ``"chaos"`` and ``"stick"`` to those of the
         strip panels --, ``"chaos_legend"`` / ``"stick_legend"`` to the shared legends
-        and ``"oscillators"`` to the oscillators shown.
+        and ``"oscillators"`` to the oscillators shown; ``"note"`` is the figure title
+        naming them when some are left out (else None).
     """
     panels = (("chaos", "chaotic"), ("stick", "stick_class"))
     kinds = [kind for kind, var in panels if var in ds.data_vars]
     if not kinds:
         require_vars(ds, ["chaotic", "stick_class"], "plot_classification")
     ds = with_oscillator_coord(ds)
-    oscs = resolve_oscillators(oscillator_values(ds), oscillators, arg="oscillators")
+    available = oscillator_values(ds)
+    oscs = resolve_oscillators(available, oscillators, arg="oscillators")
     if show_brief is None:
         show_brief = "brief_stick" in ds.data_vars
     elif show_brief:
@@ -202,7 +227,11 @@ def plot_classification(
         width_ratios=[1.0] * len(columns) + [_LEGEND_WIDTH / panel_w],
     )
     axes = grid_axes[:, :-1]
-    artists: dict[str, Any] = {"oscillators": oscs}
+    note = _selection_note(oscs, available)
+    artists: dict[str, Any] = {
+        "oscillators": oscs,
+        "note": None if note is None else fig.suptitle(note, fontsize="medium"),
+    }
     for row, kind in enumerate(kinds):
         first = None
         for col, col_oscs in enumerate(columns):

@@ -6,6 +6,7 @@ Nothing here draws a figure; the helpers format labels, check Datasets and resol
 
 from __future__ import annotations
 
+import textwrap
 import warnings
 from collections.abc import Hashable, Sequence
 from numbers import Real
@@ -23,6 +24,9 @@ TIME_DIM = "time"
 
 #: How many oscillators are drawn when the caller does not choose (multi-panel plots).
 MAX_DEFAULT_OSCILLATORS = 4
+
+#: Axis labels longer than this many characters are wrapped onto several lines.
+LABEL_WIDTH = 40
 
 #: Parameters whose fixed value is quoted in titles ("section T02 = 19.62 N").
 SECTION_PARAMS: tuple[str, ...] = ("v0", "T01", "T02")
@@ -99,16 +103,25 @@ def fmt_value(value: Any) -> str:
         return str(value)
 
 
-def axis_label(obj: xr.DataArray, symbol: str) -> str:
-    """``"<long_name> <symbol> [<units>]"``, e.g. ``"belt velocity v0 [m s-1]"``."""
-    long_name = obj.attrs.get("long_name")
-    parts = [str(long_name)] if long_name and str(long_name) != symbol else []
-    parts.append(symbol)
-    label = " ".join(parts)
+def axis_label(obj: xr.DataArray, symbol: str, width: int | None = LABEL_WIDTH) -> str:
+    """``"<long_name> <symbol> [<units>]"``, e.g. ``"belt velocity v0 [m s-1]"``.
+
+    The symbol is left out when it is already a word of ``long_name`` (``stuck``, "mass
+    stuck to the belt"), the units of a flag variable (CF ``flag_values``, units ``"1"``)
+    are left out, and a label longer than ``width`` characters is wrapped onto several
+    lines (never inside a word or after a hyphen) so that it fits beside narrow panels.
+    """
+    long_name = str(obj.attrs.get("long_name") or "")
+    if not long_name or symbol in long_name.split():
+        label = long_name or symbol
+    else:
+        label = f"{long_name} {symbol}"
     units = obj.attrs.get("units")
-    if units not in (None, ""):
+    if units not in (None, "") and not ("flag_values" in obj.attrs and str(units) == "1"):
         label += f" [{units}]"
-    return label
+    if width is None or len(label) <= width:
+        return label
+    return textwrap.fill(label, width, break_on_hyphens=False, break_long_words=False)
 
 
 def param_text(obj: xr.Dataset, names: Sequence[Hashable]) -> str:

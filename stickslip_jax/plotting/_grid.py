@@ -69,13 +69,16 @@ def _check_dim(name: Hashable, arg: str, dims: list[Hashable], sub: xr.Dataset, 
         )
 
 
-def resolve_x(da: xr.DataArray, x: Hashable | None) -> Hashable:
-    """``x``, or by default ``v0`` if swept, else the first swept dimension of size > 1."""
+def resolve_x(da: xr.DataArray, x: Hashable | None, name: Hashable | None = None) -> Hashable:
+    """``x``, or by default ``v0`` if swept, else the first swept dimension of size > 1.
+
+    ``name`` is the variable named in the error (default ``da.name``).
+    """
     if x is not None:
         return x
     dims = swept_dims(da)
     if not dims:
-        raise ValueError(f"{da.name!r} has no swept dimension to draw along x")
+        raise ValueError(f"{name or da.name!r} has no swept dimension to draw along x")
     if "v0" in dims:
         return "v0"
     big = [d for d in dims if da.sizes[d] > 1]
@@ -90,7 +93,13 @@ def is_one_dimensional(da: xr.DataArray, x: Hashable | None, y: Hashable | None)
     return all(da.sizes[d] == 1 for d in swept_dims(da) if d != x)
 
 
-def _infer_y(sub: xr.Dataset, ref: str, x: Hashable, others: list[Hashable]) -> Hashable:
+#: Where a 1-D sweep is drawn, named when a map is asked of one (no ``strips=`` hint).
+_STRIPS_HINT = "plot_chaos_strips, plot_stick_class_strips or plot_classification"
+
+
+def _infer_y(
+    sub: xr.Dataset, name: str, x: Hashable, others: list[Hashable], hint: str | None
+) -> Hashable:
     big = [d for d in others if sub.sizes[d] > 1]
     if len(big) == 1:
         return big[0]
@@ -98,8 +107,8 @@ def _infer_y(sub: xr.Dataset, ref: str, x: Hashable, others: list[Hashable]) -> 
         return others[0]
     if not others:
         raise ValueError(
-            f"cannot infer y: {ref!r} has only one swept dimension ({x!r}); a map needs 2 "
-            "(plot_classification draws a 1-D sweep as strips)"
+            f"cannot infer y: {name!r} has only one swept dimension ({x!r}); a map needs 2; "
+            f"draw a 1-D sweep as strips with {hint or _STRIPS_HINT}"
         )
     raise ValueError(
         f"cannot infer y: several swept dimensions remain besides x={x!r}: "
@@ -108,27 +117,36 @@ def _infer_y(sub: xr.Dataset, ref: str, x: Hashable, others: list[Hashable]) -> 
 
 
 def section(
-    sub: xr.Dataset, ref: str, x: Hashable | None, y: Hashable | None, *, strips: bool = False
+    sub: xr.Dataset,
+    ref: str,
+    x: Hashable | None,
+    y: Hashable | None,
+    *,
+    strips: bool = False,
+    name: str | None = None,
+    hint: str | None = None,
 ) -> tuple[xr.Dataset, Hashable, Hashable | None, list[Hashable]]:
     """Reduce ``sub`` to the grid ``(y, x)`` (maps) or ``(oscillator, x)`` (strips).
 
     Swept dimensions of ``ref`` other than ``x`` (and ``y``) must have size 1: they are
     squeezed, returned in ``extra`` and quoted in the title; otherwise a ``ValueError``
     names them.  The result is sorted along the swept coordinates; the oscillator order
-    of a strip plot is kept as given.
+    of a strip plot is kept as given.  Errors name the Dataset variable ``name`` (default
+    ``ref``) and, for a map asked of a 1-D sweep, the function ``hint`` that draws strips.
     """
+    name = name or ref
     dims = swept_dims(sub[ref])
-    x = resolve_x(sub[ref], x)
-    _check_dim(x, "x", dims, sub, ref)
+    x = resolve_x(sub[ref], x, name)
+    _check_dim(x, "x", dims, sub, name)
     others = [d for d in dims if d != x]
     if strips:
         y = None
     elif y is None:
-        y = _infer_y(sub, ref, x, others)
+        y = _infer_y(sub, name, x, others, hint)
     elif y == x:
         raise ValueError(f"x and y must differ (both are {x!r})")
     else:
-        _check_dim(y, "y", dims, sub, ref)
+        _check_dim(y, "y", dims, sub, name)
     extra = [d for d in dims if d not in (x, y)]
     too_big = {d: sub.sizes[d] for d in extra if sub.sizes[d] > 1}
     if too_big:
@@ -154,13 +172,20 @@ def prepare_grid(
     y: Hashable | None,
     *,
     strips: bool = False,
+    name: str | None = None,
+    hint: str | None = None,
 ) -> tuple[xr.Dataset, Hashable, Hashable | None, list[Hashable]]:
-    """Collect ``variables`` (first one is the reference) and ``status`` on the grid."""
+    """Collect ``variables`` (first one is the reference) and ``status`` on the grid.
+
+    ``name`` is the Dataset variable the reference comes from (for the errors, when the
+    key is an internal one such as ``chaotic0``), ``hint`` the function that draws a
+    1-D sweep of it as strips; see :func:`section`.
+    """
     ref = next(iter(variables))
     sub = xr.Dataset(variables)
     if "status" in ds.data_vars:
         sub["status"] = ds["status"].broadcast_like(variables[ref])
-    return section(sub, ref, x, y, strips=strips)
+    return section(sub, ref, x, y, strips=strips, name=name, hint=hint)
 
 
 def failed_mask(grid: xr.Dataset, shape: tuple[int, ...]) -> np.ndarray:
@@ -182,6 +207,23 @@ def cell_positions(
     xs = grid[x].values[ii].astype(float)
     ys = jj.astype(float) if y is None else grid[y].values[jj].astype(float)
     return xs, ys
+
+
+def strip_edges(grid: xr.Dataset) -> np.ndarray:
+    """Row edges of a strip plot: one row per oscillator of ``grid``, centred on 0, 1, ..."""
+    return np.arange(grid.sizes[OSC_DIM] + 1) - 0.5
+
+
+def strip_axis(ax: Axes, grid: xr.Dataset, zorder: float) -> None:
+    """The y axis of a strip plot: first oscillator on top, ticks ``"oscillator k"``,
+    white gaps (at ``zorder``) between neighbouring strips."""
+    ye = strip_edges(grid)
+    ax.set_ylim(ye[-1], ye[0])
+    ax.set_yticks(np.arange(ye.size - 1))
+    ax.set_yticklabels([f"oscillator {o}" for o in grid[OSC_DIM].values.tolist()])
+    ax.tick_params(axis="y", length=0)
+    for edge in ye[1:-1]:
+        ax.axhline(edge, color="white", lw=2.0, zorder=zorder)
 
 
 def hatch_cells(
@@ -226,7 +268,7 @@ def categorical_mesh(
     codes, colors, labels, failed_code = cats
     xe = cell_edges(grid[x].values, x)
     rows = None if y is None else grid[y].values
-    ye = np.arange(codes.shape[0] + 1) - 0.5 if rows is None else cell_edges(rows, y)
+    ye = strip_edges(grid) if rows is None else cell_edges(rows, y)
     n = len(colors)
     cmap = ListedColormap(list(colors), name="categories").with_extremes(bad=(1.0, 1.0, 1.0, 0.0))
     norm = BoundaryNorm(np.arange(n + 1) - 0.5, n)
@@ -237,12 +279,7 @@ def categorical_mesh(
     ax.set_xlim(xe[0], xe[-1])
     ax.set_xlabel(axis_label(grid[x], str(x)))
     if y is None:
-        ax.set_ylim(ye[-1], ye[0])  # first oscillator on top
-        ax.set_yticks(np.arange(codes.shape[0]))
-        ax.set_yticklabels([f"oscillator {o}" for o in grid[OSC_DIM].values.tolist()])
-        ax.tick_params(axis="y", length=0)
-        for edge in ye[1:-1]:  # white gaps between the strips of neighbouring oscillators
-            ax.axhline(edge, color="white", lw=2.0, zorder=mesh.get_zorder() + 0.2)
+        strip_axis(ax, grid, mesh.get_zorder() + 0.2)
     else:
         ax.set_ylim(ye[0], ye[-1])
         ax.set_ylabel(axis_label(grid[y], str(y)))

@@ -80,7 +80,8 @@ def chaos_panel(
 ) -> PlotResult:
     """Chaos map of ``oscs[0]`` or (``strips``) chaos strips of all ``oscs``."""
     variables = {"chaotic": _selection(ds, "chaotic", oscs, strips)}
-    grid, x, y, extra = prepare_grid(ds, variables, x, y, strips=strips)
+    hint = "plot_chaos_strips (or plot_classification)"
+    grid, x, y, extra = prepare_grid(ds, variables, x, y, strips=strips, hint=hint)
     vals = grid["chaotic"].values.astype(float)
     codes = np.where(vals != 0, 1.0, 0.0)
     codes[np.isnan(vals)] = np.nan
@@ -121,7 +122,8 @@ def stick_panel(
     variables = {"stick_class": _selection(ds, "stick_class", oscs, strips)}
     if show_brief:
         variables["brief_stick"] = _selection(ds, "brief_stick", oscs, strips)
-    grid, x, y, extra = prepare_grid(ds, variables, x, y, strips=strips)
+    hint = "plot_stick_class_strips (or plot_classification)"
+    grid, x, y, extra = prepare_grid(ds, variables, x, y, strips=strips, hint=hint)
 
     flag_values, meanings = flag_info(ds["stick_class"], 5)
     n_cls = flag_values.size

@@ -16,10 +16,13 @@ from typing import Any
 import numpy as np
 import xarray as xr
 from matplotlib.axes import Axes
+from matplotlib.collections import PolyCollection
 
 from ._common import (
     CIVIDIS,
     FAILED_COLOR,
+    FAILED_HATCH,
+    FAILED_HATCH_COLOR,
     STICK_COLOR,
     TRAJ_COLOR,
     PlotResult,
@@ -33,7 +36,14 @@ from ._common import (
     select_oscillators,
     with_oscillator_coord,
 )
-from ._grid import Categories, categorical_mesh, failed_mask, map_title, prepare_grid
+from ._grid import (
+    Categories,
+    categorical_mesh,
+    cell_edges,
+    failed_mask,
+    map_title,
+    prepare_grid,
+)
 
 _BUFFER_DIM = "maximum"
 
@@ -44,7 +54,7 @@ def plot_orbit_diagram(
     oscillator: Any = None,
     *,
     ax: Axes | None = None,
-    chaotic: bool = True,
+    chaotic: bool | None = None,
     title: str | None = None,
     markersize: float = 1.5,
 ) -> PlotResult:
@@ -53,9 +63,9 @@ def plot_orbit_diagram(
     Parameters
     ----------
     ds : xarray.Dataset
-        Output of ``classify_grid(..., indicators=("twin", "maxima"))``: ``maxima``
-        (swept dims..., oscillator, maximum), and ``chaotic`` (for the colours) and
-        ``status`` when present.
+        Output of ``classify_grid(..., indicators=("twin", "maxima"))`` (or
+        ``indicators="maxima"`` alone): ``maxima`` (swept dims..., oscillator, maximum),
+        and ``chaotic`` (for the colours) and ``status`` when present.
     parameter : hashable, optional
         The swept dimension on the horizontal axis (default ``v0`` if swept, else the
         first swept dimension of size > 1); the other swept dimensions must have size 1
@@ -64,9 +74,10 @@ def plot_orbit_diagram(
         Which oscillator (a value of the ``oscillator`` coordinate; default the first).
     ax : matplotlib.axes.Axes, optional
         Axes to draw into; a new figure is created when omitted.
-    chaotic : bool, default True
+    chaotic : bool, optional
         Colour the maxima of points the twin test calls chaotic (``chaotic == 1``) in
-        orange, the others dark; needs ``chaotic`` in ``ds``.
+        orange, the others dark.  By default (None) done when ``chaotic`` is in ``ds``;
+        ``True`` requires it, ``False`` draws all maxima dark.
     title : str, optional
         Axes title (default "oscillator i: orbit diagram" and the fixed parameters).
     markersize : float, default 1.5
@@ -76,12 +87,20 @@ def plot_orbit_diagram(
     -------
     PlotResult
         ``artists["regular"]`` and ``artists["chaotic"]`` are the dot collections (the
-        second ``None`` without ``chaotic``); their offsets are ``(parameter, maximum)``.
-        Failed points (``status != 0``) have no maxima (NaN) and draw nothing.
+        second ``None`` without the twin colours); their offsets are ``(parameter,
+        maximum)``.  Points whose integration failed (``status != 0``) draw no dots
+        (whatever their ``maxima``) but a light grey, cross-hatched vertical band over
+        their cell (edges at the midpoints to the neighbouring points), like the failed
+        cells of the maps: ``artists["failed"]`` (a PolyCollection, or None when no point
+        failed), with a legend entry ``failed (status != 0) (count)``.  The x axis spans
+        the cells of every point of the sweep, so that the diagram lines up with the
+        strips of :func:`plot_periodicity_map`.
     """
     require_vars(ds, ["maxima"], "plot_orbit_diagram")
     if chaotic:
         require_vars(ds, ["chaotic"], "plot_orbit_diagram(chaotic=True)")
+    elif chaotic is None:
+        chaotic = "chaotic" in ds.data_vars
     ds = with_oscillator_coord(ds)
     osc = resolve_oscillator(oscillator_values(ds), oscillator)
     maxima = select_oscillators(ds, "maxima", osc)
@@ -92,6 +111,8 @@ def plot_orbit_diagram(
     dims = [d for d in maxima.dims if d != _BUFFER_DIM]
     if not dims:
         raise ValueError("plot_orbit_diagram needs a swept parameter; `maxima` has none")
+    if "status" in ds.data_vars:
+        sub["status"] = ds["status"].broadcast_like(maxima.isel({_BUFFER_DIM: 0}, drop=True))
     x = _line_dim(maxima, parameter, dims)
     others = [d for d in dims if d != x]
     too_big = [d for d in others if sub.sizes[d] > 1]
@@ -100,15 +121,17 @@ def plot_orbit_diagram(
             f"plot_orbit_diagram draws one line of parameter {x!r}; select the other swept "
             f"dimension(s) {too_big} first, e.g. ds.sel({', '.join(f'{d}=...' for d in too_big)})"
         )
-    sub = sub.isel({d: 0 for d in others}).sortby(x).transpose(x, _BUFFER_DIM)
-    values = sub["maxima"].values
-    xs = np.broadcast_to(sub[x].values[:, None].astype(float), values.shape)
+    sub = sub.isel({d: 0 for d in others}).sortby(x).transpose(x, ...)
+    values = sub["maxima"].transpose(x, _BUFFER_DIM).values
+    xv = sub[x].values.astype(float)
+    xs = np.broadcast_to(xv[:, None], values.shape)
+    failed = failed_mask(sub, xv.shape)
     is_chaotic = (
-        np.nan_to_num(sub["chaotic"].values.astype(float)) != 0
+        np.nan_to_num(sub["chaotic"].transpose(x, _BUFFER_DIM).values.astype(float)) != 0
         if chaotic
         else np.zeros(values.shape, bool)
     )
-    keep = np.isfinite(values)
+    keep = np.isfinite(values) & ~failed[:, None]
     fig, ax = new_axes(ax, (7.0, 4.2))
     size = markersize**2
     regular = ax.scatter(
@@ -129,7 +152,11 @@ def plot_orbit_diagram(
             linewidths=0,
             label="chaotic (twin test)",
         )
+    xe = cell_edges(xv, x)
+    failed_bands = _failed_bands(ax, xe, failed)
+    if chaotic or failed_bands is not None:
         ax.legend(loc="best", fontsize="small", markerscale=3.0 / max(markersize, 0.1))
+    ax.set_xlim(xe[0], xe[-1])
     ax.set_xlabel(axis_label(sub[x], str(x)))
     ax.set_ylabel(f"local maxima of x{osc} [{ds['maxima'].attrs.get('units', 'm')}]")
     if title is None:
@@ -138,7 +165,33 @@ def plot_orbit_diagram(
         fixed = param_text(sub, names + [d for d in others if d not in names])
         title = f"{head}\n{fixed}" if fixed else head
     ax.set_title(title, fontsize="medium")
-    return PlotResult(fig, ax, {"regular": regular, "chaotic": chaotic_dots, "oscillator": osc})
+    return PlotResult(
+        fig,
+        ax,
+        {"regular": regular, "chaotic": chaotic_dots, "failed": failed_bands, "oscillator": osc},
+    )
+
+
+def _failed_bands(ax: Axes, xe: np.ndarray, failed: np.ndarray) -> PolyCollection | None:
+    """Full-height hatched bands over the cells ``[xe[i], xe[i + 1]]`` of failed points."""
+    if not failed.any():
+        return None
+    verts = [
+        [(xe[i], 0.0), (xe[i + 1], 0.0), (xe[i + 1], 1.0), (xe[i], 1.0)]
+        for i in np.flatnonzero(failed)
+    ]
+    bands = PolyCollection(
+        verts,
+        transform=ax.get_xaxis_transform(),  # x in data, y in axes fraction
+        facecolors=FAILED_COLOR,
+        edgecolors=FAILED_HATCH_COLOR,
+        linewidths=0.0,
+        hatch=FAILED_HATCH,
+        zorder=0.5,
+        label=f"failed (status != 0) ({int(failed.sum())})",
+    )
+    ax.add_collection(bands, autolim=False)
+    return bands
 
 
 def _line_dim(maxima: xr.DataArray, parameter, dims) -> Hashable:

@@ -20,6 +20,7 @@ from ._common import (
     TRAJ_COLOR,
     PlotResult,
     axis_label,
+    flag_info,
     fmt_value,
     is_label,
     new_axes,
@@ -229,7 +230,8 @@ def plot_time_series(
         Output of ``simulate`` for one parameter point (see :func:`plot_phase_portrait`).
     variable : str, default ``"position"``
         Variable with dims ``(oscillator, time)`` to draw (``position``, ``velocity``,
-        ``stuck``, ...).
+        ``stuck``, ...).  A flag variable (CF ``flag_values``, e.g. ``stuck``) is drawn
+        as steps with its values named by ``flag_meanings`` on the y axis.
     ax : matplotlib.axes.Axes, optional
         Axes to draw into.
     oscillator : int or sequence of int, optional
@@ -284,6 +286,9 @@ def plot_time_series(
         )
     ax.set_xlabel(axis_label(traj[TIME_DIM], "t"))
     ax.set_ylabel(axis_label(da, str(variable)))
+    if is_flag:  # a flag (``stuck``): its values named by the CF flag meanings
+        values, meanings = flag_info(da, 2)
+        ax.set_yticks(values.astype(float), meanings)
     if time.size:
         ax.set_xlim(float(time[0]), float(time[-1]))
     params = param_text(traj, SECTION_PARAMS)
