@@ -146,20 +146,24 @@ def classify_grid(
       keywords. Tolerances, band and escape radius are traced (no recompilation);
       ``solver``, ``max_steps``, ``dtype`` and ``twin_components`` compile anew.
     - ``execution``: an :class:`~stickslip_jax.Execution` (``chunk_size``,
-      ``memory_budget``, ``process_index``, ``process_count``, ``wait``), or its fields
-      as keywords.
+      ``memory_budget``, ``process_index``, ``process_count``, ``wait``, ``queue``), or
+      its fields as keywords.
     - ``indicators``: a name, an indicator instance or a sequence of them; default
       ``("twin",)``, the paper's test alone. Built in: ``"twin"``
       (:class:`~stickslip_jax.TwinTest`), ``"lyapunov"``
       (:class:`~stickslip_jax.LyapunovExponent`, ``lyapunov`` [s-1] and its own
       ``lyapunov_status``), ``"orbit"`` (:class:`~stickslip_jax.OrbitTest`,
-      ``orbit_divergence``, ``orbit_chaotic``, ``orbit_phase_shift``), ``"zero_one"``
+      ``orbit_divergence``, ``orbit_chaotic``, ``orbit_phase_shift``,
+      ``orbit_period``), ``"zero_one"``
       (:class:`~stickslip_jax.ZeroOneTest`, ``zero_one`` and ``zero_one_status``),
       ``"maxima"`` (:class:`~stickslip_jax.MaximaIndicator`: the local maxima of ``x_i``
       in the window, ``maxima`` and ``maxima_time`` with a trailing ``maximum``
       dimension, ``n_maxima``, ``maxima_overflow``, ``period_order``, ``period``,
-      ``periodicity``); a user's :class:`~stickslip_jax.AbstractIndicator` subclass is
-      used as it is.
+      ``periodicity``), ``"ensemble"`` (:class:`~stickslip_jax.EnsembleTest`: the twin
+      test over ``n_twins`` twins as a probability, ``chaos_probability``,
+      ``chaos_probability_error``, ``divergence_median``, ``chaos_verdict``,
+      ``ensemble_status``); a user's :class:`~stickslip_jax.AbstractIndicator` subclass
+      is used as it is.
       Without ``"twin"``, ``divergence``, ``chaotic`` and ``hyperchaotic`` are left out.
     - ``progress``: a ``tqdm.auto`` bar of points done, rate and ETA (compilation
       excluded): a widget in Jupyter, a line on a terminal, a few lines in a log.
@@ -190,8 +194,10 @@ def classify_grid(
     (0..4), ``brief_stick`` (0/1) and the twin test's ``divergence``, ``chaotic``; per
     point ``hyperchaotic``, ``status`` (0 ok, 1 max_steps_reached, 2 nonfinite,
     3 escaped, 4 solver_error) and ``n_steps``; the other indicators' variables.
-    Floats are NaN and flags 0 where ``status != 0``; one failed point never stops the
-    sweep. The configuration is in the attributes (``config_json`` holds all of it).
+    Floats are NaN and flags 0 where ``status != 0`` (their ``ancillary_variables``
+    name ``status``); one failed point never stops the sweep. The configuration is in
+    the attributes (``config_json`` holds all of it, ``system_template`` the system's
+    structure).
 
     Example:
 
