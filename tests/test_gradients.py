@@ -358,3 +358,101 @@ def test_amplitudes_trace_once_across_values(monkeypatch):
             value = ss.amplitudes(v0, system=system, **short)
             grad = jax.grad(lambda v, s=system: ss.amplitudes(v, system=s, **short)[0])(v0)
             assert np.isfinite(float(value[0])) and np.isfinite(float(grad))
+
+
+# --------------------------------------------------------------------------------------
+# The sensitivity map's classification argument and its batches
+# --------------------------------------------------------------------------------------
+
+#: A one-mass Stribeck oscillator and a short protocol for the map's bookkeeping tests.
+MAP_SHORT = {"t_end": 4.0, "t_transient": 2.0}
+
+
+def _stribeck():
+    from stickslip_jax import models
+
+    return models.SingleMassBelt(friction=models.Stribeck(static=1.0, kinetic=0.5, v_s=0.1))
+
+
+def test_sensitivity_map_checks_classification():
+    """A classification of another system, parameter value or protocol is refused by
+    name, before any solve of the map (the map's own kernel never runs here)."""
+    from stickslip_jax import models
+
+    stribeck = _stribeck()
+    v0 = np.array([0.3, 0.6])
+
+    def classify(system=stribeck, **changes):
+        options = {"v0": v0, **MAP_SHORT, "chunk_size": 8, **changes}
+        return ss.classify_grid(system, **options)
+
+    def refused(classification, match, system=stribeck, **changes):
+        options = {"v0": v0, "wrt": "v_s", **MAP_SHORT, **changes}
+        with pytest.raises(ValueError, match=match):
+            ss.sensitivity_map(system=system, classification=classification, **options)
+
+    good = classify()
+    assert float(good.kinetic) == 0.5 and good.attrs["system"] == "SingleMassBelt"
+    # Another fixed parameter value, another protocol (time window, initial state).
+    refused(classify(kinetic=0.9), r"kinetic = 0\.9, the map at kinetic = 0\.5")
+    refused(good, r"kinetic = 0\.5, the map at kinetic = 0\.4", kinetic=0.4)
+    refused(classify(t_end=3.0), r"t_end = 3\.0, the map with t_end = 4\.0")
+    refused(good, r"t_transient = 2\.0, the map with t_transient = 1\.0", t_transient=1.0)
+    refused(good, r"y0 = \[0\.0, 0\.0\], the map with y0 = \[0\.1, 0\.0\]", y0=(0.1, 0.0))
+    # Another system: the paper's two masses; the same class with another friction law.
+    paper = models.TwoMassBelt()
+    refused(good, "of a SingleMassBelt, the map's system is a TwoMassBelt", paper, wrt="v0")
+    coulomb = models.SingleMassBelt(friction=models.Coulomb(static=1.0, kinetic=0.5))
+    refused(
+        good,
+        r"parameters \['v_s', 'viscous'\] that the map's SingleMassBelt lacks",
+        coulomb,
+        wrt="v0",
+    )
+    # Without its attributes (a hand-made Dataset): the coordinates still decide.
+    bare = good[["chaotic", "status"]].drop_attrs()
+    refused(bare.assign_coords(kinetic=0.9), r"kinetic = 0\.9, the map at kinetic = 0\.5")
+    two = bare.isel(oscillator=[0, 0]).assign_coords(oscillator=[1, 2])
+    refused(two, r"has 2 oscillator\(s\).*SingleMassBelt has 1")
+    refused(bare.assign_coords(v0=[0.3, 0.7]), "`v0` axis differs")
+    # Not a classification: a sensitivity map's Dataset (its status is the smooth solve's).
+    refused(good.assign_attrs(title="stickslip_jax sensitivity_map"), "sensitivity_map")
+
+
+def test_sensitivity_map_compiles_once_across_grid_sizes(monkeypatch):
+    """Grids of 2 and 3 points share one compiled kernel (batches padded to a power of
+    two, as classify_grid's chunks), and a point's values do not depend on its batch:
+    the same points in another position, with other padding, agree bit for bit."""
+    import stickslip_jax.api._sensitivity as module
+
+    counted = eqx.debug.assert_max_traces(module.amplitudes_and_status, max_traces=1)
+    monkeypatch.setattr(module, "amplitudes_and_status", counted)
+    stribeck = _stribeck()
+
+    def regular(v0s):  # a classification that calls every point regular
+        return xr.Dataset(
+            {
+                "chaotic": (("v0", "oscillator"), np.zeros((len(v0s), 1), np.int8)),
+                "status": (("v0",), np.zeros(len(v0s), np.int8)),
+            },
+            coords={"v0": v0s, "oscillator": [1]},
+        )
+
+    maps = {}
+    grids = ([0.3, 0.6], [0.2, 0.3, 0.6], [0.2, 0.3, 0.4, 0.5, 0.6], np.arange(4, 14) / 20)
+    for v0s in grids:
+        v0s = np.array(v0s)
+        if len(v0s) == 10:  # in batches of at most 8 points: two batches of one shape
+            monkeypatch.setattr(module, "default_max_chunk_points", lambda: 8)
+        maps[len(v0s)] = ss.sensitivity_map(
+            system=stribeck, v0=v0s, wrt="v0", classification=regular(v0s), **MAP_SHORT
+        )
+    for n in (3, 5, 10):
+        for var in ("amplitude", "d_amplitude_d_v0", "status"):
+            np.testing.assert_array_equal(
+                maps[n][var].sel(v0=[0.3, 0.6]).values, maps[2][var].values, err_msg=var
+            )
+    np.testing.assert_array_equal(maps[10].amplitude.sel(v0=maps[5].v0), maps[5].amplitude)
+    assert np.all(np.isfinite(maps[10].d_amplitude_d_v0.values))
+    # Different points give different values (the batches are not one point repeated).
+    assert len(np.unique(maps[10].amplitude.values)) == 10

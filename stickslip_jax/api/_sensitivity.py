@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -14,11 +15,17 @@ from ..indicators import CORE_VARIABLES, TwinTest
 from ..io import global_attrs, grid_metadata, parameter_coords
 from ..models import AbstractBeltSystem, with_parameters
 from ..numerics import Protocol
-from ..sweep import make_grid, template_of
+from ..sweep import (
+    MIN_CHUNK_POINTS,
+    chunk_values,
+    default_max_chunk_points,
+    iter_chunks,
+    make_grid,
+    template_of,
+)
 from ._amplitude_options import (
     DEFAULT_DT_SAMPLE,
     DEFAULT_GRAD_MAX_STEPS,
-    DEFAULT_GRAD_TOL,
     DEFAULT_SMOOTHING,
     make_config,
 )
@@ -39,18 +46,132 @@ def _derivative_units(units: str) -> str:
     }.get(units, f"m ({units})-1")
 
 
-def _check_classification(ds, grid) -> None:
+#: The title of a Dataset of ``classify_grid`` (``global_attrs``).
+_CLASSIFY_TITLE = "stickslip_jax classify_grid"
+
+
+def _classification_config(ds: xr.Dataset) -> dict:
+    """What ``classify_grid`` wrote of its configuration: the flat attributes, updated
+    from ``config_json`` where it can be read (it holds them all, lists included)."""
+    config = dict(ds.attrs)
+    text = ds.attrs.get("config_json")
+    if isinstance(text, str):
+        try:
+            parsed = json.loads(text)
+        except json.JSONDecodeError:
+            parsed = None
+        if isinstance(parsed, dict):
+            config.update(parsed)
+    return config
+
+
+def _close(a, b, rtol: float) -> bool:
+    try:
+        a = np.asarray(a, dtype=np.float64)
+        b = np.asarray(b, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    return a.shape == b.shape and bool(np.allclose(a, b, rtol=rtol, atol=rtol))
+
+
+def _check_classification(ds, grid, system: AbstractBeltSystem, cfg, y0: np.ndarray) -> None:
+    """``ds`` is a classification of ``system`` on ``grid`` with the map's protocol.
+
+    Its dims and coordinates decide (they are what ``classify_grid`` writes; a hand-made
+    Dataset with only ``chaotic``, ``status`` and the swept axes passes); its attributes
+    (``config_json``, else the flat ones) are compared where present: the system's class,
+    ``n_oscillators``, the fixed parameters (``param_<name>``) and the protocol
+    (``y0``, ``t_end``, ``t_transient``). The classification's own options (twin test,
+    solver, tolerances, dtype) are its own and not compared. Raises a ``ValueError``
+    naming the first mismatch.
+    """
     if not isinstance(ds, xr.Dataset) or "chaotic" not in ds or "status" not in ds:
         raise ValueError(
             "`classification` must be a Dataset of classify_grid with `chaotic` and `status` "
             "(computed with the twin test: indicators must include 'twin')."
         )
+    config = _classification_config(ds)
+    cls_name = type(system).__name__
+    title = config.get("title")
+    if isinstance(title, str) and title.startswith("stickslip_jax") and title != _CLASSIFY_TITLE:
+        raise ValueError(
+            f"`classification` is a Dataset of {title.removeprefix('stickslip_jax ')!r}, "
+            "not of classify_grid."
+        )
+    if "system" in config and config["system"] != cls_name:
+        raise ValueError(
+            f"`classification` is of a {config['system']}, the map's system is a {cls_name}."
+        )
+    n = system.n
+    n_cls = ds.sizes.get("oscillator", config.get("n_oscillators"))
+    if "oscillator" not in ds["chaotic"].dims or n_cls != n or config.get("n_oscillators", n) != n:
+        raise ValueError(
+            f"`classification` has {n_cls} oscillator(s) (`chaotic` over dims "
+            f"{list(ds['chaotic'].dims)}), the map's {cls_name} has {n}."
+        )
+    names = system.parameters()
+    dtype = config.get("dtype", "float64")
+    rtol = 8 * float(np.finfo(dtype if dtype in ("float32", "float64") else "float64").eps)
+
+    # The swept axes: the same dimensions, with the same values.
     for name, axis in grid.axes.items():
-        if name not in ds.dims or not np.allclose(ds[name].values, axis, rtol=0, atol=1e-12):
+        if name not in ds.dims:
             raise ValueError(f"`classification` does not have the grid's `{name}` axis.")
-    extra = [d for d in ds["status"].dims if d not in grid.axes]
-    if extra:
-        raise ValueError(f"`classification` has dimensions {extra} that the grid lacks.")
+        if not (name in ds.coords and _close(ds[name].values, axis, 1e-12)):
+            raise ValueError(
+                f"`classification`'s `{name}` axis differs from the grid's: "
+                f"{ds[name].values if name in ds.coords else 'no coordinate'} vs {axis}."
+            )
+    for var, own in (("status", ()), ("chaotic", ("oscillator",))):
+        extra = [d for d in ds[var].dims if d not in grid.axes and d not in own]
+        if extra:
+            raise ValueError(
+                f"`classification`'s `{var}` has dimensions {extra} that the grid lacks."
+            )
+
+    # The parameters: a classify_grid Dataset names all its system's, none other.
+    given = {k.removeprefix("param_") for k in config if k.startswith("param_")}
+    foreign = sorted(given - set(names))
+    if foreign:
+        raise ValueError(
+            f"`classification` has parameters {foreign} that the map's {cls_name} lacks "
+            f"(its parameters: {', '.join(names)})."
+        )
+    if given or "swept" in config:
+        missing = [
+            k for k in grid.scalars if k not in given and not (k in ds.coords and k not in ds.dims)
+        ]
+        if missing:
+            raise ValueError(f"`classification` does not give the fixed parameters {missing}.")
+    for name, value in grid.scalars.items():
+        if name in ds.coords and ds[name].ndim == 0:
+            theirs = ds[name].values
+        elif name in given:
+            theirs = config[f"param_{name}"]
+        else:
+            continue
+        if not _close(theirs, value, rtol):
+            raise ValueError(
+                f"`classification` was computed at {name} = {theirs}, the map at {name} = {value}."
+            )
+
+    # The protocol of the nominal solve: the same initial state and time window.
+    for key, ours in (("y0", y0), ("t_end", cfg.t_end), ("t_transient", cfg.t_transient)):
+        if key in config and not _close(config[key], ours, rtol):
+            theirs = np.asarray(config[key]).tolist()
+            raise ValueError(
+                f"`classification` was computed with {key} = {theirs}, the map with "
+                f"{key} = {np.asarray(ours).tolist()}."
+            )
+
+
+def _batch_points(n_points: int) -> int:
+    """Points of one batch of the map: ``n_points`` rounded up to a power of two, at
+    least ``MIN_CHUNK_POINTS`` and at most ``default_max_chunk_points()``, as
+    ``classify_grid``'s default chunks: the compiled kernel's shape follows the batch,
+    so grids of similar sizes share one compilation."""
+    pow2 = 1 << max(int(n_points) - 1, 0).bit_length()
+    return int(min(max(MIN_CHUNK_POINTS, pow2), default_max_chunk_points()))
 
 
 @eqx.filter_jit
@@ -79,8 +200,8 @@ def sensitivity_map(
     t_transient: float = 60.0,
     dt_sample: float = DEFAULT_DT_SAMPLE,
     smoothing: float = DEFAULT_SMOOTHING,
-    rtol: float = DEFAULT_GRAD_TOL,
-    atol: float = DEFAULT_GRAD_TOL,
+    rtol: float | None = None,
+    atol: float | None = None,
     max_steps: int = DEFAULT_GRAD_MAX_STEPS,
     classification: xr.Dataset | None = None,
     classify_options: dict | None = None,
@@ -104,9 +225,17 @@ def sensitivity_map(
     takes its section ``T02 = 19.62``). ``system``: default the paper's. ``wrt``: a name
     or names of the system's parameters (default ``("v0",)``). Protocol and numerics as
     in :func:`~stickslip_jax.amplitudes`. ``classification``: a Dataset of
-    ``classify_grid`` on the same grid (its ``chaotic`` and ``status`` are used);
+    ``classify_grid`` of the same system on the same grid, with the same ``y0``,
+    ``t_end`` and ``t_transient`` (its ``chaotic`` and ``status`` are used; the
+    oscillators, swept axes, fixed parameters and, where its attributes give them, the
+    system's class and the protocol are checked, a ``ValueError`` naming a mismatch);
     ``classify_options``: further keyword arguments for the ``classify_grid`` call
     otherwise.
+
+    The points are computed in batches of a power of two points (at least
+    ``MIN_CHUNK_POINTS``, at most ``default_max_chunk_points()``, as the chunks of
+    ``classify_grid``), the last one padded by repeating its final point, so that grids
+    of similar sizes share one compilation; a point's values do not depend on its batch.
 
     **Returns** an ``xarray.Dataset`` with dims named after the swept parameters and
     ``oscillator = 1..n``: ``amplitude`` [m] (smoothed model), one
@@ -162,15 +291,20 @@ def sensitivity_map(
         )
     elif classify_options:
         raise ValueError("give either `classification` or `classify_options`, not both.")
-    _check_classification(classification, grid)
+    _check_classification(classification, grid, system, cfg, y0_np)
 
     n = system.n
+    size = _batch_points(grid.size)
+    pieces = []
     with jax.enable_x64(True):
-        points = {k: jnp.asarray(v, jnp.float64) for k, v in grid.points.items()}
-        amp, jac, code = _map_kernel(
-            points, template_of(system), jnp.asarray(y0_np, jnp.float64), cfg, wrt_t
-        )
-        amp, jac, code = np.asarray(amp), np.asarray(jac), np.asarray(code)
+        template, y0_j = template_of(system), jnp.asarray(y0_np, jnp.float64)
+        for start, stop in iter_chunks(grid.size, size):
+            # Padded by repeating the last point: every batch has one shape, and a lane's
+            # result does not depend on the others'.
+            values = chunk_values(grid.points, start, stop, size, jnp.float64)
+            out = _map_kernel(values, template, y0_j, cfg, wrt_t)
+            pieces.append([np.asarray(a)[: stop - start] for a in out])
+    amp, jac, code = (np.concatenate(p) for p in zip(*pieces, strict=True))
 
     dims = tuple(grid.axes)
     shape = grid.shape
