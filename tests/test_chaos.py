@@ -21,6 +21,7 @@ from stickslip_jax.indicators import (
     resolve_indicators,
 )
 from stickslip_jax.indicators._benettin import DEFAULT_LYAPUNOV_DURATION
+from stickslip_jax.indicators._orbit import recurrence_period
 
 ALL = ("twin", "lyapunov", "orbit", "zero_one")
 ALPHA = 1.0 / 3.0
@@ -153,6 +154,37 @@ def test_phase_aligned_divergence_recovers_a_shift():
     noise = jnp.asarray(rng.uniform(-1, 1, nominal.shape))
     div, _ = phase_aligned_divergence(jnp.asarray(nominal), noise, jnp.ones(2), 120)
     assert float(jnp.min(div)) > 0.5
+
+
+def test_recurrence_period_is_the_period_not_the_first_lag_within_the_tolerance():
+    # A sine of period 8.976 s sampled every 0.0667 s: r(L) = 2 |sin(pi (L - P) / P)|
+    # first falls below 0.2 at L = P - 0.286 s (8.733 s, what orbit_period reported).
+    period, dt = 2 * np.pi / 0.7, 80.0 / 1200
+    t = np.arange(1201) * dt
+    x = jnp.asarray(np.stack([np.sin(2 * np.pi * t / period)], -1))
+    first, best = recurrence_period(x, jnp.ones(1), 0.2, 600, best=True)
+    assert abs(int(first) * dt - 8.733) < 0.01
+    assert abs(float(best) * dt - period) < 1e-3
+    assert int(recurrence_period(x, jnp.ones(1), 0.2, 600)) == int(first)
+
+
+def test_orbit_period_against_the_analytic_periods():
+    """``orbit_period`` of a Coulomb stick-slip cycle and of a forced linear oscillator
+    (analytic periods 7.5558 s and 2 pi / Omega): they were 2-3 % short (7.40 and
+    8.733 s for 8.976 s), the first lag within ``period_tolerance``."""
+    one = ss.models.SingleMassBelt(friction=ss.models.Coulomb(static=1.0, kinetic=0.5))
+    ds = ss.classify_grid(one, v0=np.array([0.3]), indicators="orbit")
+    cycle = reference.coulomb_limit_cycle(1.0, 1.0, 1.0, 0.5, 0.3)["period"]
+    np.testing.assert_allclose(ds.orbit_period.values, [cycle], atol=0.01)
+    forced = ss.models.SingleMassBelt(
+        c=0.2,
+        friction=ss.models.Coulomb(static=0.0, kinetic=0.0),
+        forces=(ss.models.HarmonicForcing(F=1.0, Omega=0.7),),
+    )
+    omega = np.array([0.7, 1.3])
+    ds = ss.classify_grid(forced, v0=np.array([0.5]), Omega=omega, indicators="orbit")
+    np.testing.assert_allclose(ds.orbit_period.values.ravel(), 2 * np.pi / omega, atol=0.01)
+    assert ds.orbit_period.attrs["units"] == "s"
 
 
 def test_hausdorff_polyline():
@@ -449,8 +481,9 @@ LONG_PHASE_SHIFT = [
 
 
 def _exact_long_shift(point, dt=0.01):
-    """Exact: the nominal's first recurrence in the window and the twin's best shifted
-    distance over |tau| <= P / 2, each over the whole overlap (NumPy only)."""
+    """Exact: the nominal's period in the window (its closest return after the first
+    recurrence within 0.2 A_i, P_1) and the twin's best shifted distance over
+    |tau| <= P_1 / 2, each over the whole overlap (NumPy only)."""
     params = reference.Params(*point)
     ref = reference.reference_indicators(params, dt_sample=1e-2)
     amp = ref["A"]
@@ -463,15 +496,18 @@ def _exact_long_shift(point, dt=0.01):
     b = twin.sample(ts)[:, 0::2]
     n = len(ts)
     r = np.array([np.max(np.abs(a[lag:] - a[:-lag]) / amp) for lag in range(1, n // 2)])
-    back = np.nonzero((np.cumsum(r > 0.5) > 0) & (r <= 0.2))[0]
+    within = (np.cumsum(r > 0.5) > 0) & (r <= 0.2)
+    back = np.nonzero(within)[0]
     assert back.size, "the exact nominal does not recur in the window"
-    period = (back[0] + 1) * dt
+    period = (back[0] + 1) * dt  # the first lag within the tolerance bounds the search
+    run = back[0] + np.argmax(np.append(~within[back[0] :], True))  # the run's end
+    closest = (back[0] + np.argmin(r[back[0] : run]) + 1) * dt  # the period
     best = (np.inf, 0.0)
     for k in range(-round(period / (2 * dt)), round(period / (2 * dt)) + 1):
         x, y = (a[k:], b[: n - k]) if k >= 0 else (a[: n + k], b[-k:])
         d = np.max(np.abs(x - y) / amp)
         best = min(best, (d, k * dt))
-    return ref["D"], period, best
+    return ref["D"], closest, best
 
 
 @pytest.mark.parametrize(("point", "shift"), LONG_PHASE_SHIFT)
@@ -489,7 +525,7 @@ def test_long_phase_shift_points(point, shift):
     assert ds.chaotic.values.all()
     assert not ds.orbit_chaotic.values.any()
     assert (ds.orbit_divergence.values < exact_o + 0.03).all()
-    np.testing.assert_allclose(float(ds.orbit_period), period, atol=0.15)
+    np.testing.assert_allclose(float(ds.orbit_period), period, atol=0.02)
     assert abs(float(ds.orbit_phase_shift) - exact_tau) < 0.2
 
 

@@ -157,6 +157,31 @@ def test_single_mass():
     assert float(single.divergence_median.max()) < 0.05
 
 
+def test_a_failed_ensemble_solve_is_marked_where_the_point_is_ok():
+    """The ensemble's pairs need more steps than the nominal solve: with
+    ``max_steps=3000`` the point's ``status`` is 0 and ``ensemble_status`` 1. Its
+    floats are NaN and its verdict's 0 is no "regular": the variables' attributes must
+    name ``ensemble_status`` (they named ``status`` alone, which is 0 here)."""
+    one = models.SingleMassBelt(friction=models.Coulomb(static=1.0, kinetic=0.5))
+    ds = ss.classify_grid(
+        one,
+        v0=np.array([0.3]),
+        indicators=ss.EnsembleTest(n_twins=2),
+        numerics=ss.Numerics(max_steps=3000),
+    ).isel(v0=0)
+    assert int(ds.status) == 0 and int(ds.ensemble_status) != 0
+    for name in (*VARIABLES, "chaos_verdict"):
+        attrs = ds[name].attrs
+        assert attrs["ancillary_variables"].split() == ["status", "ensemble_status"], name
+        assert "ensemble_status != 0" in attrs["comment"], name
+    assert np.isnan(ds.chaos_probability.values).all()
+    assert "select status == 0 and ensemble_status == 0" in ds.chaos_verdict.attrs["comment"]
+    # The other indicators' own solves: their floats name their statuses too.
+    for ind in (ss.LyapunovExponent(), ss.ZeroOneTest()):
+        var = ind.resolve(t_transient=60.0, t_end=120.0, dtype="float64").variables()[0]
+        assert var.attrs["ancillary_variables"] == f"status {var.name}_status", var.name
+
+
 @pytest.mark.slow
 def test_chain_against_the_exact_ensemble():
     """A chaotic and a periodic 3-block chain point: the probability of every block as

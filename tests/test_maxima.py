@@ -6,6 +6,7 @@ never the code under test."""
 
 from typing import ClassVar
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -62,6 +63,30 @@ def test_step_maximum_of_cubics():
 
     found, s = run(x(0.0), x(1.0), dx(0.0), dx(1.0))
     assert found and abs(s - 0.3) < 1e-12
+
+
+def test_a_plateau_has_no_maximum_when_compiled():
+    """A mass at rest (``m0 = m1 = 0``, ``p0 = p1``) under ``jit``, as in the solver: XLA
+    fused ``6 p0 - 6 p1`` into an FMA whose rounding gave the cubic a slope of an ulp,
+    and a maximum at ``s = 1`` (2 of these 4 positions in float64)."""
+    for dtype in (np.float64, np.float32):
+        p = np.array([0.027647597064042594, 0.03085531, 0.1, 0.3, -0.7, 12.345], dtype)
+        z = np.zeros_like(p)
+        for h in (1e-3, 0.37, 60.0):
+            found, _ = jax.jit(step_maximum)(p, p, z, z, dtype(h))
+            assert not np.asarray(found).any(), (dtype, h)
+
+
+def test_belt_at_rest_has_no_maxima():
+    """``v0 = 0``: both masses of the paper's system stick at rest from t = 0.07 and 0.08 s
+    on (exact solution: no maximum in the window); they got one spurious maximum (mass
+    1, at t = 120 s) and ``aperiodic_regular`` instead of ``no_maxima``."""
+    system = models.TwoMassBelt(v0=0.0, T01=30.0, T02=19.62)
+    sol = T.solve_exact(system, None, 120.0)
+    assert all(T.exact_maxima(sol, i, 60.0, 120.0)[0].size == 0 for i in range(2))
+    ds = ss.classify_grid(system, v0=np.array([0.0]), indicators=("twin", "maxima"))
+    np.testing.assert_array_equal(ds.n_maxima.values, [[0, 0]])
+    np.testing.assert_array_equal(ds.periodicity.values, [[0, 0]])  # no_maxima
 
 
 def test_ring_buffer_keeps_the_latest_in_time_order():

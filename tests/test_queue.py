@@ -370,3 +370,19 @@ def test_second_pass_compiles_while_the_first_runs():
         monitoring.unregister_event_duration_listener(listen)
     programs = [thread for thread, name in compiled if name == "jit(_program)"]
     assert programs == ["MainThread", "stickslip_jax-compile"]
+
+
+@pytest.mark.parametrize("max_steps", [2**31, 2**32 + 100])
+def test_a_step_budget_past_the_32_bit_step_counts_is_refused(max_steps):
+    # The queue counts a solve's steps in int32 and compared them with the budget
+    # wrapped around: 2**31 failed every point (max_steps_reached after its first
+    # segment), 2**32 + 100 allowed 100 steps, while the chunks (queue=False) solved
+    # them. Now refused before anything is traced.
+    with pytest.raises(ValueError, match="max_steps"):
+        Numerics(max_steps=max_steps)
+    with pytest.raises(ValueError, match="max_steps"):
+        ss.classify_grid(v0=2.5, T01=30.0, T02=19.62, max_steps=max_steps)
+    with pytest.raises(ValueError, match="max_steps"):
+        continue_segments(None, None, steps=64, max_steps=max_steps, solver=None,
+                          monitor=None, rtol=1e-8, atol=1e-8)  # fmt: skip
+    assert Numerics(max_steps=2**31 - 1).max_steps == 2**31 - 1

@@ -1,4 +1,7 @@
-"""The straight-line Runge-Kutta step against diffrax's own step (same method)."""
+"""The straight-line Runge-Kutta step against diffrax's own step (same method), and the
+projected step's handling of trial steps to states that are not finite."""
+
+from typing import ClassVar
 
 import diffrax
 import equinox as eqx
@@ -7,6 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import stickslip_jax as ss
+from stickslip_jax import models, testing as reference
+from stickslip_jax.models import AbstractForce, ParameterInfo
 from stickslip_jax.numerics import AbstractWrappingSolver
 from stickslip_jax.numerics._rk import _straight_line_step, rk_step, straight_line_capable
 
@@ -170,3 +176,37 @@ def test_a_wrapping_solver_is_the_wrapped_method_around_its_change():
     sol = diffrax.diffeqsolve(TERMS, wrapped, 0.0, n * dt, dt, Y0, args=ARGS)
     expected = float(Y0["s"][0]) * ((1 + float(ARGS) * dt) / 2) ** n
     np.testing.assert_allclose(np.asarray(sol.ys["s"])[-1, 0], expected, rtol=1e-12)
+
+
+class _RootSpring(AbstractForce):
+    """A user's force defined only for ``x > -0.3`` (NaN below), zero at ``r = 0``."""
+
+    parameter_info: ClassVar = {"r": ParameterInfo("root stiffness", "N m-1/2")}
+    r: float = 0.0
+
+    def __call__(self, t, x, v):
+        return -self.r * jnp.sqrt(x + 0.3)
+
+
+def test_a_trial_step_outside_the_forces_domain_is_rejected_not_a_failure():
+    # The Coulomb oscillator moves in 0 <= x <= 1 (exact reference below), inside the
+    # force's domain, but large trial steps of its stuck phases have stages far below
+    # x = -0.3 (down to -2936, measured): their NaN state was accepted as the end of
+    # the solve ("nonfinite"). Rejected, the step shrinks and the solve goes on. With
+    # r = 0 the force is zero where defined: the plain oscillator's solution.
+    friction = models.Coulomb(static=1.0, kinetic=0.5)
+    with_root = models.SingleMassBelt(m=1.0, k=1.0, friction=friction, forces=(_RootSpring(),))
+    v0 = np.array([0.1, 0.3])
+    for queue in (True, False):
+        ds = ss.classify_grid(with_root, v0=v0, r=0.0, queue=queue)
+        np.testing.assert_array_equal(ds.status.values, [0, 0])
+        for i, v in enumerate(v0):
+            plain = models.SingleMassBelt(m=1.0, k=1.0, v0=float(v), friction=friction)
+            exact = reference.reference_indicators(plain)
+            np.testing.assert_allclose(ds.amplitude.values[i], exact["A"], rtol=2e-4)
+    # A state that is not finite however short the step still ends the solve as
+    # ``nonfinite``, within a few dozen steps (tests/test_paths.py has the time-bound
+    # one): here the oscillator started at x = -0.5, outside the domain.
+    ds = ss.classify_grid(with_root, v0=v0, r=0.0, y0=(-0.5, 0.0))
+    np.testing.assert_array_equal(ds.status.values, [2, 2])
+    assert (ds.n_steps.values < 100).all()

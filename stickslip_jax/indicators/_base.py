@@ -38,6 +38,7 @@ __all__ = [
     "AbstractMonitoringIndicator",
     "PointContext",
     "Variable",
+    "failed_attrs",
     "flags",
     "integer",
     "number",
@@ -60,6 +61,19 @@ _FAILED_NOTE = {
     "flag": "0 where status != 0 (a failed point: the 0 is no result); select status == 0",
     "count": "0 where status != 0 (a failed point: the 0 is no result); select status == 0",
 }
+
+
+def failed_attrs(kind: str, own_status: str) -> dict:
+    """CF ``ancillary_variables`` and ``comment`` of a variable of ``kind`` that an
+    indicator's own solve (status variable ``own_status``) also leaves without a result:
+    its placeholder marks ``status != 0`` *or* ``own_status != 0``."""
+    failed = f"status != 0 or {own_status} != 0"
+    comment = {
+        "float": f"NaN where {failed} (a failed solve)",
+        "flag": f"0 where {failed} (a failed solve: the 0 is no result); select "
+        f"status == 0 and {own_status} == 0",
+    }[kind]
+    return {"ancillary_variables": f"status {own_status}", "comment": comment}
 
 
 @dataclasses.dataclass(frozen=True)

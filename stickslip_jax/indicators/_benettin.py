@@ -34,9 +34,9 @@ DEFAULT_SEPARATION: dict[str, float] = {"float64": 1e-8, "float32": 1e-3}
 #: Default tolerances of the Benettin solve, per dtype: tighter than the twin test's
 #: ``1e-8``, so that the local error of each step stays far below the separation
 #: ``d0 = 1e-8``. (Measured over 300 s: the regular points of the paper's Figs. 9-11
-#: give ``|lambda| <= 0.004 s-1`` at both ``1e-8`` and ``1e-10``; the chaotic point of
-#: Fig. 7 gives 0.064 and 0.039 s-1, finite-time exponents of two trajectories that
-#: separate; ``1e-8`` costs 0.75 times as much, see ``benchmarks/indicators.py``.)
+#: give ``|lambda| <= 0.0043 s-1`` at both ``1e-8`` and ``1e-10``; the chaotic point of
+#: Fig. 7 gives 0.067 and 0.062 s-1, finite-time exponents of two trajectories that
+#: separate; ``1e-8`` costs 0.72 times as much, see ``benchmarks/indicators.py``.)
 DEFAULT_LYAPUNOV_TOL: dict[str, float] = {"float64": 1e-10, "float32": 1e-6}
 #: Default accumulation time of the Benettin solve after its transient [s].
 DEFAULT_LYAPUNOV_DURATION: float = 300.0

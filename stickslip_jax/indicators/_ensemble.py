@@ -14,7 +14,16 @@ from jaxtyping import Array
 
 from ..monitors import DivergenceMonitor
 from ..numerics import solve_copies
-from ._base import AbstractIndicator, Variable, flags, integer, number, safe_ratio, status_variable
+from ._base import (
+    AbstractIndicator,
+    Variable,
+    failed_attrs,
+    flags,
+    integer,
+    number,
+    safe_ratio,
+    status_variable,
+)
 
 __all__ = [
     "VERDICT_MEANINGS",
@@ -26,6 +35,8 @@ __all__ = [
 
 #: ``chaos_verdict`` values 0, 1, 2.
 VERDICT_MEANINGS: tuple[str, ...] = ("regular", "uncertain", "chaotic")
+#: The status variable of the ensemble's solve.
+STATUS = "ensemble_status"
 
 
 def ensemble_directions(seed: int, n_twins: int, n: int) -> np.ndarray:
@@ -92,7 +103,9 @@ class EnsembleTest(AbstractIndicator):
     error ``sqrt(p (1 - p) / n_twins)``, ``divergence_median`` (median of ``D_k,i`` over
     the twins) and ``chaos_verdict``: ``regular`` where ``p_i <= p_regular``,
     ``chaotic`` where ``p_i >= p_chaotic``, else ``uncertain``; and the solve's
-    ``ensemble_status``.
+    ``ensemble_status``. Where that solve failed the point's ``status`` may be 0: the
+    floats are NaN and ``chaos_verdict`` is 0 (no result, not ``regular``), so select
+    ``ensemble_status == 0`` too (the variables' ``ancillary_variables`` name it).
 
     **Cost** (``benchmarks/ensemble_cost.py``, 48 section points, CPU time): about 0.6
     twin tests per twin, 19x the twin test alone for 32 twins. One solve of all
@@ -151,8 +164,11 @@ class EnsembleTest(AbstractIndicator):
         }
 
     def variables(self):
+        # A failed ensemble solve leaves the point's own status at 0: say so (its
+        # verdict's placeholder 0 reads "regular").
         def per_osc(name, long_name, **kw):
-            return Variable(name, {"long_name": long_name, "units": "1"}, True, **kw)
+            attrs = {"long_name": long_name, "units": "1", **failed_attrs("float", STATUS)}
+            return Variable(name, attrs, True, **kw)
 
         return (
             per_osc(
@@ -173,11 +189,12 @@ class EnsembleTest(AbstractIndicator):
                     "long_name": "chaos verdict of the twin ensemble (by chaos_probability)",
                     "units": "1",
                     **flags(VERDICT_MEANINGS),
+                    **failed_attrs("flag", STATUS),
                 },
                 per_oscillator=True,
                 kind="flag",
             ),
-            status_variable("ensemble_status", "solver status of the twin ensemble's solve"),
+            status_variable(STATUS, "solver status of the twin ensemble's solve"),
         )
 
     def twin_times(self, protocol):

@@ -11,7 +11,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..numerics import AbstractMonitor, solve_copies
-from ._base import AbstractIndicator, Variable, number, status_variable
+from ._base import AbstractIndicator, Variable, failed_attrs, number, status_variable
 from ._benettin import (
     DEFAULT_LYAPUNOV_DURATION,
     DEFAULT_LYAPUNOV_TOL,
@@ -78,8 +78,9 @@ class LyapunovExponent(AbstractIndicator):
       ``ln(|f(y_end)| / |f(y_ref)|) / (t - t_ref)`` (the separation ends up along the
       flow, whose speed varies around the cycle): over the paper's 60 s window
       (``time = 120``) the paper's regular points of Figs. 9-11 give 0.007 .. 0.015
-      s-1, overlapping the 0.029 s-1 of the chaotic point of Fig. 7; over 300 s they
-      give 0 .. 0.004 s-1 and Fig. 7 0.039 s-1 (over 1000 s: 0.0003 and 0.051 s-1).
+      s-1, overlapping the 0.031 s-1 of the chaotic point of Fig. 7; over 300 s they
+      give -0.00001 .. 0.0043 s-1 and Fig. 7 0.062 s-1 (over 1000 s: ``|lambda| <=
+      0.0003`` and 0.060 s-1).
       Cost is linear in ``time``.
     - ``renormalisation``: period of the renormalisation [s]; default 1 s (a third
       of a typical oscillation; growth factors stay below ``e`` for ``lambda < 1``).
@@ -90,9 +91,10 @@ class LyapunovExponent(AbstractIndicator):
 
     Cost: one solve of two copies over ``[0, time]`` at the tighter tolerance (plus
     the nominal solve every selection makes): on 48 points of the paper's section on
-    2 CPU cores, 3.2 times the twin test alone by default, 2.4 times at
-    ``rtol = atol = 1e-8`` and 1.4 times over the 60 s window (``time = 120``), where
-    it does not separate periodic from chaotic points (see ``benchmarks/indicators.py``).
+    2 CPU cores, 1.8 times the twin test alone by default, 1.3 times at
+    ``rtol = atol = 1e-8`` and 1.0 times over the 60 s window (``time = 120``), where
+    it does not separate periodic from chaotic points (``benchmarks/indicators.py``,
+    ``benchmarks/indicators_results.md``).
 
     Over the longer record it also finds chaos that sets in after the paper's window:
     on the coarse sections 13 points have ``lambda > 0.01 s-1`` but twin-test
@@ -157,6 +159,7 @@ class LyapunovExponent(AbstractIndicator):
                 {
                     "long_name": "largest Lyapunov exponent (Benettin, renormalised separation)",
                     "units": "s-1",
+                    **failed_attrs("float", "lyapunov_status"),
                 },
                 per_oscillator=False,
             ),

@@ -147,8 +147,8 @@ def periodic_divergence(
 
 
 def recurrence_period(
-    x: Float[Array, "n k"], scale: Float[Array, " k"], tolerance, max_lag: int
-) -> Array:
+    x: Float[Array, "n k"], scale: Float[Array, " k"], tolerance, max_lag: int, *, best=False
+):
     r"""The first recurrence of a sampled trajectory: its period in samples, or 0.
 
     With :math:`r(L) = \max_{j, i} |x_i(j + L) - x_i(j)| / \mathrm{scale}_i` over the
@@ -157,6 +157,11 @@ def recurrence_period(
     with ``r(L) > 0.5`` (so that a short lag, where the trajectory has hardly moved, is
     not taken for a return). 0 when the trajectory does not recur within ``tolerance``
     (chaotic, quasi-periodic, a transient, or a period above ``max_lag``).
+
+    That lag comes *before* the period (tolerance 0.2: 8.733 s for a sine of period
+    8.976 s sampled every 0.067 s). ``best=True`` returns ``(first, period)``: ``period``
+    is the lag (fractional) of the smallest ``r`` on the run of lags within
+    ``tolerance`` from ``first`` on, refined as the vertex of a V.
     """
     n = x.shape[0]
     padded = jnp.concatenate([x, jnp.zeros((max_lag, x.shape[1]), x.dtype)])
@@ -171,7 +176,17 @@ def recurrence_period(
     r = jax.lax.map(r_at, lags, batch_size=min(32, max_lag))
     away = jnp.cumsum(r > 0.5) > 0  # the trajectory has left its starting neighbourhood
     back = away & (r <= tolerance)
-    return jnp.where(jnp.any(back), lags[jnp.argmax(back)], 0)
+    found, k0 = jnp.any(back), jnp.argmax(back)
+    first = jnp.where(found, lags[k0], 0)
+    if not best:
+        return first
+    after = jnp.arange(max_lag) >= k0
+    k = jnp.argmin(jnp.where(back & after & (jnp.cumsum(after & ~back) == 0), r, jnp.inf))
+    lo, hi = r[jnp.maximum(k - 1, 0)], r[jnp.minimum(k + 1, max_lag - 1)]
+    rise = jnp.maximum(lo, hi) - r[k]  # r = s |L - P| near P: the V's vertex
+    ok = (k > 0) & (k < max_lag - 1) & (rise > 0)
+    offset = jnp.where(ok, 0.5 * (lo - hi) / jnp.where(ok, rise, 1), 0).astype(x.dtype)
+    return first, jnp.where(found, lags[k].astype(x.dtype) + offset, 0)
 
 
 def _points_to_polyline(points, line, block: int):
@@ -225,13 +240,14 @@ class OrbitTest(AbstractIndicator):
         ``t in [t_transient + tau_max, t_end - tau_max]``, with the nominal at
         ``t + tau``;
       * when the nominal recurs in the window (:func:`recurrence_period`: it comes back
-        within ``period_tolerance * A_i``, default 0.2, after a lag ``P`` of at most
+        within ``period_tolerance * A_i``, default 0.2, after a lag ``P_1`` of at most
         ``max_period`` of the window, default a half), shifts over a whole period,
-        ``|tau| <= P / 2``, each compared over the whole overlap of the two
-        trajectories (:func:`periodic_divergence`). A twin on the nominal's periodic
-        orbit can lie anywhere on it: on the paper's sections such twins are shifted by
-        6-11 s on orbits of period 15-24 s (``tests/test_chaos.py``), beyond the short
-        search.
+        ``|tau| <= P_1 / 2`` plus a sample (``P_1``, the first lag within the
+        tolerance, comes a little before the period), each compared over the whole
+        overlap of the two trajectories (:func:`periodic_divergence`). A twin on the
+        nominal's periodic orbit can lie anywhere on it: on the paper's sections such
+        twins are shifted by 6-11 s on orbits of period 15-24 s
+        (``tests/test_chaos.py``), beyond the short search.
 
       .. math:: O_i = \min_\tau \max_t |x_i(t + \tau) - \tilde x_i(t)| / A_i,
 
@@ -240,13 +256,13 @@ class OrbitTest(AbstractIndicator):
       A larger ``max_shift`` alone would not do: it shortens the compared sub-window
       and adds candidate shifts, so a chaotic twin aligns by chance more easily (at the
       paper's chaotic point of Fig. 7, ``(v0, T01, T02) = (1.0, 30, 19.62)``,
-      ``max_shift = 0.25`` gives ``O = (0.33, 0.24)``, regular, against ``(1.29,
-      1.29)`` with the default); the period search runs only where the nominal itself
-      is periodic, and keeps three quarters of the window or more. ``O_i <= D_i`` up
-      to the sampling (``tau = 0`` is a candidate) and the ``1e-3`` preference for
-      small shifts, so the test only removes false positives of the twin test:
-      periodic motion with a phase shift gives ``O_i`` near 0, while for chaotic motion
-      no single shift aligns the twin over the window.
+      ``max_shift = 0.25`` gives ``O = (0.57, 0.40)``, against ``(1.29, 1.23)`` with
+      the default, and ``(0.33, 0.24)``, regular, with an earlier solver); the period
+      search runs only where the nominal itself is periodic, and keeps three quarters of
+      the window or more. ``O_i <= D_i`` up to the sampling (``tau = 0`` is a candidate)
+      and the ``1e-3`` preference for small shifts, so the test only removes false
+      positives of the twin test: periodic motion with a phase shift gives ``O_i`` near
+      0, while for chaotic motion no single shift aligns the twin over the window.
     - ``metric="set"``: the symmetric Hausdorff distance between the two sampled
       orbits as *sets* (polylines) in the ``(x_i, x_i' A_i / V_i)`` plane (``V_i`` the
       nominal's velocity half-range over the window, so the plane is isotropic),
@@ -267,7 +283,9 @@ class OrbitTest(AbstractIndicator):
     Outputs ``orbit_divergence`` (``O_i``, per oscillator), ``orbit_chaotic``
     (``O_i > alpha``, the same threshold as the twin test), ``orbit_phase_shift``
     (``tau`` [s], per point; NaN for ``metric="set"``) and ``orbit_period`` (the
-    nominal's first recurrence ``P`` [s] in the window; NaN where it does not recur).
+    nominal's period ``P`` [s] in the window: its closest return on the lags from
+    ``P_1`` on that stay within the tolerance, between samples; NaN where it does not
+    recur).
 
     **Options** (static): ``samples = 1201``, ``max_shift = 0.1``, ``metric``,
     ``max_period = 0.5`` (0 turns the period search off), ``period_tolerance = 0.2``.
@@ -338,8 +356,8 @@ class OrbitTest(AbstractIndicator):
             Variable(
                 "orbit_period",
                 {
-                    "long_name": "first recurrence of the nominal trajectory in the window "
-                    "(NaN: none within the tolerance)",
+                    "long_name": "period of the nominal trajectory in the window, its "
+                    "closest return (NaN: no return within the tolerance)",
                     "units": "s",
                 },
                 per_oscillator=False,
@@ -359,11 +377,12 @@ class OrbitTest(AbstractIndicator):
         x = ys_q[:, :, 0::2]
         dt = window / (self.samples - 1)
         max_lag = int(self.max_period * (self.samples - 1))
-        period = (
-            recurrence_period(x[:, 0], amplitude, self.period_tolerance, max_lag)
-            if max_lag >= 2
-            else jnp.zeros((), jnp.int32)
-        )
+        if max_lag >= 2:
+            period, exact = recurrence_period(
+                x[:, 0], amplitude, self.period_tolerance, max_lag, best=True
+            )
+        else:
+            period, exact = jnp.zeros((), jnp.int32), jnp.zeros((), dtype)
         if self.metric == "shift":
             shift_samples = int(self.max_shift * (self.samples - 1))
             div, s = phase_aligned_divergence(x[:, 0], x[:, 1], amplitude, shift_samples)
@@ -394,5 +413,5 @@ class OrbitTest(AbstractIndicator):
             "orbit_divergence": div,
             "orbit_chaotic": div > point.protocol.alpha,
             "orbit_phase_shift": jnp.asarray(tau, dtype),
-            "orbit_period": jnp.where(period > 0, period.astype(dtype) * dt, jnp.nan),
+            "orbit_period": jnp.where(period > 0, exact * dt, jnp.nan),
         }

@@ -19,7 +19,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..numerics import NullMonitor, solve_copies
-from ._base import AbstractIndicator, Variable, integer, number, status_variable
+from ._base import AbstractIndicator, Variable, failed_attrs, integer, number, status_variable
 
 __all__ = ["ZeroOneTest", "zero_one_frequencies", "zero_one_test"]
 
@@ -124,8 +124,13 @@ class ZeroOneTest(AbstractIndicator):
     points of the coarse sections with ``lambda > 0.08 s-1`` the larger ``K_i`` is
     0.70 .. 0.99 (above 0.89 at 14). The test also needs a long record:
     the default 500 samples span 1000 s after the transient, far beyond the paper's
-    60 s window (which sampled at 2 s gives 30 samples, too few). The verdict is about
-    that record, so transient chaos that dies out within it counts as regular.
+    60 s window (which sampled at 2 s gives 30 samples, too few): at the periodic point
+    of Fig. 9 ``K = (0.98, 0.97)`` with ``samples = 50`` (the smallest allowed), (0.45,
+    0.30) with 100, (0.15, 0.13) with 150, 0.03 with 250 and 0 with 500. The verdict is
+    about that record, so transient chaos that dies out within it counts as regular. In
+    float32 the solve of the paper's system does not reach 558 s (``samples = 250``;
+    ``zero_one_status`` 1 and ``K`` NaN at Figs. 7 and 9, even at ``max_steps = 2e6``);
+    358 s (150 samples) it does: use float64 for this test.
 
     **Known false positives.** A periodic orbit whose period is long compared with the
     lag range ``ncut * sampling_step`` (100 s by default), or whose sampled sequence
@@ -187,6 +192,7 @@ class ZeroOneTest(AbstractIndicator):
                     "units": "1",
                     "valid_min": 0.0,
                     "valid_max": 1.0,
+                    **failed_attrs("float", "zero_one_status"),
                 },
                 per_oscillator=True,
             ),

@@ -23,8 +23,12 @@ __all__ = ["MaximaMonitor", "chronological", "step_maximum"]
 def step_maximum(p0, p1, m0, m1, h):
     """``(found, s)``: whether the step's Hermite cubic has a local maximum at a
     normalised time ``s`` in ``(0, 1]``, and ``s`` (arrays of the shape of ``p0``)."""
-    a = 6 * p0 + 3 * h * m0 - 6 * p1 + 3 * h * m1
-    b = -6 * p0 - 4 * h * m0 + 6 * p1 - 2 * h * m1
+    # From the rise ``d = p1 - p0``, exactly 0 on a plateau: written from ``p0`` and
+    # ``p1`` apart, XLA's fused multiply-adds left ``a`` and ``b`` of an ulp there, and a
+    # mass at rest on a belt at rest (``m0 = m1 = 0``) got a maximum at ``s = 1``.
+    d = p1 - p0
+    a = 3 * h * (m0 + m1) - 6 * d
+    b = 6 * d - h * (4 * m0 + 2 * m1)
     c = h * m0
     # slope(s) = a s^2 + b s + c; its decreasing root has slope'(s) = -sqrt(disc) < 0.
     disc = b * b - 4 * a * c

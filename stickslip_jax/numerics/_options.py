@@ -24,6 +24,7 @@ __all__ = [
     "DEFAULT_BAND",
     "DEFAULT_MAX_STEPS",
     "DEFAULT_RTOL",
+    "MAX_STEPS_LIMIT",
     "Numerics",
     "Protocol",
     "Regularisation",
@@ -42,6 +43,10 @@ DEFAULT_RTOL: dict[str, float] = {"float64": 1e-8, "float32": 1e-6}
 DEFAULT_ATOL: dict[str, float] = {"float64": 1e-8, "float32": 1e-6}
 DEFAULT_BAND: dict[str, float] = {"float64": 1e-5, "float32": 1e-3}
 DEFAULT_MAX_STEPS: int = 200_000
+#: The largest ``max_steps``: the step counts of a solve are ``int32`` (a larger budget
+#: wrapped around in the queue of solves: ``2**31`` failed every point at its first
+#: segment, ``2**32 + 100`` allowed 100 steps).
+MAX_STEPS_LIMIT: int = 2**31 - 1
 
 
 def positive_number(name: str, value) -> float:
@@ -200,7 +205,8 @@ class Numerics(eqx.Module):
       ``diffrax.Tsit5()``).
     - ``rtol``, ``atol``: tolerances of the PID step-size controller (default ``1e-8``
       in float64, ``1e-6`` in float32).
-    - ``max_steps = 200_000``: the step budget of one solve (static).
+    - ``max_steps = 200_000``: the step budget of one solve (static; at most
+      ``2**31 - 1``).
     - ``regularisation``: a :class:`Regularisation`, or its band as a float (default
       band ``1e-5`` m/s in float64, ``1e-3`` in float32).
     - ``escape_radius = 1e6``: a solve stops with status ``escaped`` once ``|q|``
@@ -241,6 +247,11 @@ class Numerics(eqx.Module):
             raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
         if max_steps <= 0:
             raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
+        if max_steps > MAX_STEPS_LIMIT:
+            raise ValueError(
+                f"`max_steps` must be at most 2**31 - 1 = {MAX_STEPS_LIMIT} (a solve counts "
+                f"its steps in 32-bit integers), got {max_steps!r}."
+            )
         self.max_steps = int(max_steps)
         if isinstance(regularisation, int | float) and not isinstance(regularisation, bool):
             regularisation = Regularisation(band=float(regularisation))

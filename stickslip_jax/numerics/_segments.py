@@ -37,6 +37,7 @@ from jaxtyping import Array, ArrayLike, Float, PyTree
 
 from ._controller import window_controller
 from ._field import Args, project_initial, vector_field
+from ._options import MAX_STEPS_LIMIT
 from ._solver import AbstractMonitor, ProjectedSolver, SolveOutput, _q_norm, status_of
 
 __all__ = [
@@ -289,6 +290,8 @@ def _ended(state: SegmentState, running: Array, loop: _Loop, args: Args, how: _H
 
 
 def _how(steps, max_steps, solver, monitor, rtol, atol) -> _How:
+    if not 0 < max_steps <= MAX_STEPS_LIMIT:
+        raise ValueError(f"`max_steps` must lie in 1 .. 2**31 - 1, got {max_steps}.")
     if max_steps % steps:
         raise ValueError(f"`steps` ({steps}) must divide `max_steps` ({max_steps}).")
     return _How(steps, max_steps, solver, monitor, rtol, atol)

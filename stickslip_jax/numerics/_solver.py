@@ -34,6 +34,14 @@ __all__ = [
     "solve_copies",
 ]
 
+#: A step to a state that is not finite is rejected unless it is at most this many
+#: units in the last place of its end time long (or of 1 s, near ``t = 0``): a trial
+#: step's stages may leave the domain of a user's forces while the trajectory does not
+#: (``tests/test_solve.py``); a solve whose state is not finite however short the step
+#: ends ``nonfinite`` within a few dozen rejected steps. The check costs about 2 % of
+#: the section's steady time on one core (measured side by side, six rounds).
+NONFINITE_STEP_ULPS: int = 100
+
 #: Status flags of a solve (CF ``flag_meanings``, values 0..4).
 STATUS_MEANINGS: tuple[str, ...] = (
     "ok",
@@ -149,12 +157,20 @@ def _projected_step(projected: ProjectedSolver, terms, t0, t1, y0, args, solver_
     else:
         step = projected.solver.step(terms, t0, t1, y0, args, inner_state, made_jump)
     y1_raw, y_error, dense_info, inner_state, result = step
-    # A step to a NaN or infinite state (the model's forces are not finite there) is
-    # accepted, so that the escape stop (``_controller.EscapeStop``) ends the solve as
-    # "nonfinite", instead of being retried smaller and smaller until the step budget
-    # is spent.
+    # A step to a NaN or infinite state is rejected (its error is infinite), as diffrax
+    # rejects it: a large trial step's stages can visit states where a user's forces
+    # are not defined (a square root, a logarithm) while the trajectory never does.
+    # Once the step is as short as :data:`NONFINITE_STEP_ULPS` allows, the state is not
+    # finite however short the step (the model's forces are not finite there): the step
+    # is accepted, so that the escape stop (``_controller.EscapeStop``) ends the solve
+    # as "nonfinite" instead of spending the step budget.
     finite = jnp.all(jnp.isfinite(y1_raw["q"]))
-    y_error = jtu.tree_map(lambda e: jnp.where(finite, e, 0), y_error)
+    dtype = y1_raw["q"].dtype
+    shortest = NONFINITE_STEP_ULPS * jnp.finfo(dtype).eps * jnp.maximum(jnp.abs(t1), 1)
+    give_up = (t1 - t0) <= shortest
+    y_error = jtu.tree_map(
+        lambda e: jnp.where(finite, e, jnp.where(give_up, 0, jnp.inf).astype(e.dtype)), y_error
+    )
     y1 = project(args, t1, y0, y1_raw)
     changed = jnp.any(y1["q"] != y1_raw["q"]) | jnp.any(y1["stuck"] != y1_raw["stuck"])
     inner_state = reset_fsal(inner_state, changed)

@@ -25,6 +25,15 @@ points of the dense output; a double crossing found that way is located by Brent
 method and ends the segment.  Non-terminal events ``v_i = 0`` record the extrema of
 ``x_i`` exactly.  More than ``_MAX_ZERO_SEGMENTS`` zero-length segments in a row raise
 (stall guard).  Masses are numbered from **0** everywhere.
+
+Known limit: a slipping mass that reaches the belt speed *tangentially* (``w_i`` touches
+0 with ``w_i' = 0`` and does not cross) is not detected, so it slips on where the rule
+above would stick it.  Such a grazing start is a point of measure zero and a boundary
+between two motions: a Coulomb mass (``m = k = 1``, ``F_s = 1``, ``F_k = 0.5``) started
+at rest touches ``v0 = 0.5`` at ``t = pi/2`` with ``|F| = 0.5 < F_s``; this integrator
+gives pure slip (amplitude 0.5, the limit from ``v0 > 0.5``), the library sticks it
+(0.7071, the limit from ``v0 < 0.5``: 0.7001 at ``v0 = 0.49``, where both agree on the
+stick).  Tests avoid such points.
 """
 
 from __future__ import annotations
