@@ -39,7 +39,7 @@ __all__ = [
 #: step's stages may leave the domain of a user's forces while the trajectory does not
 #: (``tests/test_solve.py``); a solve whose state is not finite however short the step
 #: ends ``nonfinite`` within a few dozen rejected steps. The check costs about 2 % of
-#: the section's steady time on one core (measured side by side, six rounds).
+#: the section's steady time on one core (measured side by side, seven rounds).
 NONFINITE_STEP_ULPS: int = 100
 
 #: Status flags of a solve (CF ``flag_meanings``, values 0..4).
