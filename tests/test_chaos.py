@@ -172,15 +172,17 @@ def test_orbit_period_against_the_analytic_periods():
     """``orbit_period`` of a Coulomb stick-slip cycle and of a forced linear oscillator
     (analytic periods 7.5558 s and 2 pi / Omega): they were 2-3 % short (7.40 and
     8.733 s for 8.976 s), the first lag within ``period_tolerance``."""
-    one = ss.models.SingleMassBelt(friction=ss.models.Coulomb(static=1.0, kinetic=0.5))
-    ds = ss.classify_grid(one, v0=np.array([0.3]), indicators="orbit")
-    cycle = reference.coulomb_limit_cycle(1.0, 1.0, 1.0, 0.5, 0.3)["period"]
-    np.testing.assert_allclose(ds.orbit_period.values, [cycle], atol=0.01)
+    # One structure for both (a Coulomb contact and a harmonic force): one compilation.
     forced = ss.models.SingleMassBelt(
         c=0.2,
         friction=ss.models.Coulomb(static=0.0, kinetic=0.0),
         forces=(ss.models.HarmonicForcing(F=1.0, Omega=0.7),),
     )
+    ds = ss.classify_grid(
+        forced, v0=np.array([0.3]), c=0.0, static=1.0, kinetic=0.5, F=0.0, indicators="orbit"
+    )
+    cycle = reference.coulomb_limit_cycle(1.0, 1.0, 1.0, 0.5, 0.3)["period"]
+    np.testing.assert_allclose(ds.orbit_period.values, [cycle], atol=0.01)
     omega = np.array([0.7, 1.3])
     ds = ss.classify_grid(forced, v0=np.array([0.5]), Omega=omega, indicators="orbit")
     np.testing.assert_allclose(ds.orbit_period.values.ravel(), 2 * np.pi / omega, atol=0.01)
