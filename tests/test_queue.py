@@ -12,6 +12,7 @@ paper's system.
 """
 
 import threading
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -386,3 +387,18 @@ def test_a_step_budget_past_the_32_bit_step_counts_is_refused(max_steps):
         continue_segments(None, None, steps=64, max_steps=max_steps, solver=None,
                           monitor=None, rtol=1e-8, atol=1e-8)  # fmt: skip
     assert Numerics(max_steps=2**31 - 1).max_steps == 2**31 - 1
+
+
+def test_a_step_budget_cut_into_short_segments_is_warned_of():
+    # A segment spends the step budget exactly: a prime max_steps gives segments of one
+    # step (2.4x slower on 4 points, measured). Warned, with a budget that avoids it;
+    # a budget with a divisor of 8 .. 64, or one that fits in one segment, is not.
+    with pytest.warns(UserWarning, match=r"max_steps=10007 .* segments of 1 step.*10048"):
+        ss.classify_grid(v0=2.5, T01=30.0, T02=19.62, t_end=2.0, t_transient=1.0,
+                         max_steps=10007)  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for max_steps in (10000, 7):
+            classify_batch(None, resolve_numerics(Numerics(max_steps=max_steps), ()))
+        ss.classify_grid(v0=2.5, T01=30.0, T02=19.62, t_end=2.0, t_transient=1.0,
+                         max_steps=10007, queue=False)  # fmt: skip

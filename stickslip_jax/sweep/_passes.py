@@ -24,6 +24,7 @@ cannot be cut into segments; such a sweep uses the chunks (:func:`classify_batch
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Callable
 
 import equinox as eqx
@@ -270,10 +271,35 @@ CLASSIFY_QUEUED = TwoPassBatch(nominal_queue, twin_queue, "twin_cost", queued=Tr
 CLASSIFY = TwoPassBatch(nominal_batch, twin_batch, "n_steps")
 
 
+#: The shortest queue segment that is not warned about: a segment spends the step
+#: budget exactly, so its length is the largest divisor of ``max_steps`` up to
+#: :data:`SEGMENT_STEPS`, and a budget without a divisor from here up is cut into
+#: segments of a few steps, each a round of the queue's loop (a prime ``max_steps =
+#: 10007``: segments of 1 step, 0.39 s against 0.16 s for ``10000`` on 4 points; the same
+#: results).
+MIN_SEGMENT_STEPS: int = 8
+
+
+def _warn_short_segments(max_steps: int) -> None:
+    steps = segment_steps_for(max_steps, SEGMENT_STEPS)
+    if steps < min(MIN_SEGMENT_STEPS, max_steps):
+        better = -(-max_steps // SEGMENT_STEPS) * SEGMENT_STEPS
+        warnings.warn(
+            f"max_steps={max_steps} has no divisor from {MIN_SEGMENT_STEPS} to "
+            f"{SEGMENT_STEPS}: the queue of solves runs in segments of {steps} step(s), "
+            f"slower, with the same results. A multiple of {SEGMENT_STEPS} (e.g. "
+            f"max_steps={better}) avoids it.",
+            UserWarning,
+            stacklevel=4,
+        )
+
+
 def classify_batch(protocol, numerics, *, queue: bool = True) -> TwoPassBatch:
     """``classify_grid``'s sweep: :data:`CLASSIFY_QUEUED` (the default), unless an
     indicator samples the twin solve at given times (such a solve cannot be cut into
-    segments), or with ``queue=False``: :data:`CLASSIFY`."""
+    segments), or with ``queue=False``: :data:`CLASSIFY`. A ``max_steps`` that the
+    queue must cut into segments shorter than :data:`MIN_SEGMENT_STEPS` is warned of."""
     if not queue or (uses_twin(numerics) and twin_times(protocol, numerics) is not None):
         return CLASSIFY
+    _warn_short_segments(numerics.max_steps)
     return CLASSIFY_QUEUED
