@@ -391,14 +391,18 @@ def test_a_step_budget_past_the_32_bit_step_counts_is_refused(max_steps):
 
 def test_a_step_budget_cut_into_short_segments_is_warned_of():
     # A segment spends the step budget exactly: a prime max_steps gives segments of one
-    # step (2.4x slower on 4 points, measured). Warned, with a budget that avoids it;
-    # a budget with a divisor of 8 .. 64, or one that fits in one segment, is not.
+    # step (2.4x slower on 4 points, measured). classify_grid's sweep (classify_batch,
+    # before anything is traced) warns, naming a budget that avoids it; a budget with
+    # a divisor of 8 .. 64, one that fits in one segment, or the chunks, do not.
+    def batch(max_steps, queue=True):
+        return classify_batch(
+            None, resolve_numerics(Numerics(max_steps=max_steps), ()), queue=queue
+        )
+
     with pytest.warns(UserWarning, match=r"max_steps=10007 .* segments of 1 step.*10048"):
-        ss.classify_grid(v0=2.5, T01=30.0, T02=19.62, t_end=2.0, t_transient=1.0,
-                         max_steps=10007)  # fmt: skip
+        assert batch(10007) is CLASSIFY_QUEUED
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        for max_steps in (10000, 7):
-            classify_batch(None, resolve_numerics(Numerics(max_steps=max_steps), ()))
-        ss.classify_grid(v0=2.5, T01=30.0, T02=19.62, t_end=2.0, t_transient=1.0,
-                         max_steps=10007, queue=False)  # fmt: skip
+        for max_steps in (10000, 12345 * 8, 7):
+            assert batch(max_steps) is CLASSIFY_QUEUED
+        assert batch(10007, queue=False) is CLASSIFY
