@@ -77,6 +77,7 @@ more of them.
 
 from __future__ import annotations
 
+import numbers
 import os
 import warnings
 from pathlib import Path
@@ -275,7 +276,8 @@ def keep_memory_maps(share: float = MAP_SHARE) -> bool:
     returns whether it did. ``share``: a number from 0 to 1. Call it outside any JAX
     transformation."""
     global _warned_maps
-    if isinstance(share, bool) or not isinstance(share, int | float) or not 0 <= share <= 1:
+    real = isinstance(share, numbers.Real) and not isinstance(share, bool)
+    if not real or not 0 <= share <= 1:
         raise ValueError(f"`share` must be a number from 0 to 1, got {share!r}.")
     maps = memory_maps()
     if maps is None or maps[0] <= share * maps[1]:

@@ -307,6 +307,25 @@ def test_regularisation_checks():
     assert ss.Regularisation().band == 1e-5
 
 
+def test_numpy_scalars_are_numbers_and_bools_are_not():
+    """A NumPy scalar (``np.float32``, from an array's element) is taken where a number
+    is asked for; it was refused by the options that checked for ``int | float``."""
+    band = np.float32(2e-6)
+    numerics = ss.Numerics(regularisation=band)
+    assert numerics.regularisation.band == float(band)
+    assert numerics.resolved_values()[2] == float(band)
+    assert ss.Execution(memory_budget=np.float32(2**29)).memory_budget == 2**29
+    assert ss.Execution(wait=np.int64(3)).wait == 3
+    assert ss.keep_memory_maps(np.float32(1.0)) is False
+    for refused in (np.True_, True, "1e-6"):
+        with pytest.raises(ValueError, match="regularisation"):
+            ss.Numerics(regularisation=refused)
+    with pytest.raises(ValueError, match="memory_budget"):
+        ss.Execution(memory_budget=np.True_)
+    with pytest.raises(ValueError, match="share"):
+        ss.keep_memory_maps(np.True_)
+
+
 def test_main_job_shards_over_cpu_devices(tmp_path):
     """``--cpu-devices 1`` starts JAX with one CPU device; its results equal those of this
     process on its devices (one per core by default, the package's setting)."""

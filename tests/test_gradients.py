@@ -360,6 +360,29 @@ def test_amplitudes_trace_once_across_values(monkeypatch):
             assert np.isfinite(float(value[0])) and np.isfinite(float(grad))
 
 
+def test_amplitudes_trace_once_across_protocols_and_tolerances(monkeypatch):
+    """Another time window of as many samples, smoothing, tolerance or softness traces
+    nothing new (they were static: each value compiled the implicit solve anew), and the
+    values still follow them (a damped oscillator's windows one period apart)."""
+    import stickslip_jax.api._amplitudes as module
+    from stickslip_jax import models
+
+    counted = eqx.debug.assert_max_traces(module.amplitudes_and_status, max_traces=1)
+    monkeypatch.setattr(module, "amplitudes_and_status", counted)
+    # A damped mass without friction: x = A e^{-t/4} sin(w t + phi), w = sqrt(15) / 4;
+    # a window one period T = 2 pi / w later has its amplitude times e^{-T/4}, exactly.
+    system = models.SingleMassBelt(c=0.5, friction=models.Coulomb(static=0.0, kinetic=0.0))
+    period = 2 * np.pi / (np.sqrt(15.0) / 4)
+    changes = ({}, {"smoothing": 2e-5, "rtol": 1e-9, "atol": 1e-9}, {"softness": 2e-3})
+    values = []
+    with jax.enable_x64(True):
+        for j, change in enumerate(changes):
+            window = {"t_transient": 1.0 + j * period, "t_end": 8.0 + j * period}
+            amp = ss.amplitudes(0.3, system=system, y0=(0.0, 0.25), **window, **change)
+            values.append(float(amp[0]))
+    np.testing.assert_allclose(np.divide(values[1:], values[:-1]), np.exp(-period / 4), rtol=1e-6)
+
+
 # --------------------------------------------------------------------------------------
 # The sensitivity map's classification argument and its batches
 # --------------------------------------------------------------------------------------

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import equinox as eqx
+import jax.numpy as jnp
 import numpy as np
 
 from ..numerics import positive_number
@@ -43,18 +44,41 @@ _MEASURES = ("max", "softmax")
 
 
 class AmplitudeConfig(eqx.Module):
-    """Static configuration of one amplitude solve (hashable, validated)."""
+    """The validated configuration of one amplitude solve (:func:`make_config`).
 
-    t_end: float = eqx.field(static=True)
-    t_transient: float = eqx.field(static=True)
+    What fixes the compiled program's shape or structure is static (``n_samples``,
+    ``max_steps``, ``adjoint``, ``measure``); the numbers (``t_end``, ``t_transient``,
+    ``smoothing``, ``rtol``, ``atol``, ``softness``) are leaves, Python floats as made and
+    arrays after :meth:`traced`, so that another time window (of the same number of
+    samples), smoothing or tolerance compiles nothing new.
+    """
+
+    t_end: float
+    t_transient: float
     n_samples: int = eqx.field(static=True)
-    smoothing: float = eqx.field(static=True)
-    rtol: float = eqx.field(static=True)
-    atol: float = eqx.field(static=True)
+    smoothing: float
+    rtol: float
+    atol: float
     max_steps: int = eqx.field(static=True)
     adjoint: str = eqx.field(static=True)
     measure: str = eqx.field(static=True)
-    softness: float = eqx.field(static=True)
+    softness: float
+
+    def traced(self, dtype) -> AmplitudeConfig:
+        """This configuration with its numbers as arrays of ``dtype`` (a jitted
+        function's Python floats are static: each value would compile anew)."""
+        return AmplitudeConfig(
+            t_end=jnp.asarray(self.t_end, dtype),
+            t_transient=jnp.asarray(self.t_transient, dtype),
+            n_samples=self.n_samples,
+            smoothing=jnp.asarray(self.smoothing, dtype),
+            rtol=jnp.asarray(self.rtol, dtype),
+            atol=jnp.asarray(self.atol, dtype),
+            max_steps=self.max_steps,
+            adjoint=self.adjoint,
+            measure=self.measure,
+            softness=jnp.asarray(self.softness, dtype),
+        )
 
 
 def default_tolerance(smoothing: float) -> float:

@@ -217,7 +217,9 @@ def amplitudes(
     - ``system``: the system (default the paper's
       :class:`~stickslip_jax.models.TwoMassBelt`).
     - ``y0``: the initial state (default the system's ``initial_state()``).
-    - ``t_end = 120`` s, ``t_transient = 60`` s (static).
+    - ``t_end = 120`` s, ``t_transient = 60`` s. The number of samples of the window
+      (``(t_end - t_transient) / dt_sample``, rounded) fixes the compiled program;
+      another window of as many samples, smoothing or tolerance compiles nothing new.
     - ``dt_sample = 0.01`` s: sampling step of the window; extrema are refined on the
       cubic Hermite interpolant (error ``O(dt_sample^4)``).
     - ``smoothing = 1e-5`` m/s: the width ``eps`` of ``sign(w) ~ tanh(w / eps)``; value
@@ -283,4 +285,5 @@ def amplitudes(
     # Every parameter as an array, so that other values compile nothing.
     values = {**parameter_values(system), **bound}
     arrays = {name: jnp.asarray(value, dtype) for name, value in values.items()}
-    return _checked_amplitudes(with_parameters(system, arrays), y0_arr, cfg, throw)
+    system = with_parameters(system, arrays)
+    return _checked_amplitudes(system, y0_arr, cfg.traced(dtype), throw)

@@ -21,7 +21,7 @@ import numpy as np
 from ..models import AbstractBeltSystem, TwoMassBelt
 from ..models._base import check_shapes
 from ..models._parameters import check_parameter_values, is_concrete
-from ..numerics import Numerics, Protocol
+from ..numerics import Numerics, Protocol, is_real_number
 
 __all__ = [
     "Execution",
@@ -70,14 +70,12 @@ class Execution(eqx.Module):
         ):
             raise ValueError(f"`chunk_size` must be a positive integer, got {cs!r}.")
         mb = self.memory_budget
-        if not (isinstance(mb, int | float) and math.isfinite(mb) and mb > 0):
+        if not (is_real_number(mb) and math.isfinite(mb) and mb > 0):
             raise ValueError(f"`memory_budget` must be a positive number of bytes, got {mb!r}.")
         if not isinstance(self.queue, bool):
             raise ValueError(f"`queue` must be True or False, got {self.queue!r}.")
         w = self.wait
-        if w is not None and not (
-            isinstance(w, int | float) and not isinstance(w, bool) and w >= 0
-        ):
+        if w is not None and not (is_real_number(w) and w >= 0):
             raise ValueError(f"`wait` must be a non-negative number of seconds or None, got {w!r}.")
 
 

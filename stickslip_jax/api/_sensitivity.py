@@ -302,7 +302,7 @@ def sensitivity_map(
             # Padded by repeating the last point: every batch has one shape, and a lane's
             # result does not depend on the others'.
             values = chunk_values(grid.points, start, stop, size, jnp.float64)
-            out = _map_kernel(values, template, y0_j, cfg, wrt_t)
+            out = _map_kernel(values, template, y0_j, cfg.traced(jnp.float64), wrt_t)
             pieces.append([np.asarray(a)[: stop - start] for a in out])
     amp, jac, code = (np.concatenate(p) for p in zip(*pieces, strict=True))
 

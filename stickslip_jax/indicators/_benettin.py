@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import jax.tree_util as jtu
 from jaxtyping import Array, ArrayLike, Float, PyTree
 
-from ..numerics import AbstractWrappingSolver, invalidate_fsal, rk_step
+from ..numerics import AbstractWrappingSolver, invalidate_fsal, is_real_number, rk_step
 
 __all__ = [
     "DEFAULT_LYAPUNOV_DURATION",
@@ -192,7 +192,7 @@ def lyapunov_exponent(
     if y0.ndim != 1:
         raise ValueError(f"`y0` must be a 1-D array, got shape {y0.shape}.")
     static = {"t_transient": t_transient, "t_end": t_end, "renormalisation": renormalisation}
-    static = {k: float(v) for k, v in static.items() if isinstance(v, int | float)}
+    static = {k: float(v) for k, v in static.items() if is_real_number(v)}
     if (
         "t_transient" in static
         and "t_end" in static

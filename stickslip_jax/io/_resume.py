@@ -25,6 +25,7 @@ from collections.abc import Mapping
 import jax
 import numpy as np
 
+from ..numerics import is_real_number
 from ..sweep import (
     Grid,
     Outputs,
@@ -149,7 +150,7 @@ def run_with_store(
     ``client``, a ``dask.distributed.Client``, runs its blocks on the cluster).
     """
     points = grid.points
-    if wait is not None and not (isinstance(wait, int | float) and wait >= 0):
+    if wait is not None and not (is_real_number(wait) and wait >= 0):
         raise ValueError(f"`wait` must be a non-negative number of seconds or None, got {wait!r}.")
     index, count = _process_split(process_index, process_count)
     if is_zarr_path(store):

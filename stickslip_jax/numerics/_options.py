@@ -11,6 +11,7 @@ twin's components).
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 
 import diffrax
@@ -30,6 +31,7 @@ __all__ = [
     "Regularisation",
     "ResolvedNumerics",
     "ResolvedProtocol",
+    "is_real_number",
     "positive_number",
     "resolve_dtype",
     "resolve_numerics",
@@ -47,6 +49,12 @@ DEFAULT_MAX_STEPS: int = 200_000
 #: wrapped around in the queue of solves: ``2**31`` failed every point at its first
 #: segment, ``2**32 + 100`` allowed 100 steps).
 MAX_STEPS_LIMIT: int = 2**31 - 1
+
+
+def is_real_number(value) -> bool:
+    """Whether ``value`` is a real number: a Python or NumPy integer or float
+    (``np.float32(0.5)`` included), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 
 def positive_number(name: str, value) -> float:
@@ -253,7 +261,7 @@ class Numerics(eqx.Module):
                 f"its steps in 32-bit integers), got {max_steps!r}."
             )
         self.max_steps = int(max_steps)
-        if isinstance(regularisation, int | float) and not isinstance(regularisation, bool):
+        if is_real_number(regularisation):
             regularisation = Regularisation(band=float(regularisation))
         elif regularisation is not None and not isinstance(regularisation, Regularisation):
             raise ValueError(
