@@ -200,6 +200,36 @@ class _Pendulums(models.AbstractBeltSystem):
         return (0.0, 0.0) * self.count
 
 
+@pytest.mark.parametrize(
+    "system",
+    [
+        models.SpringBlockChain(3),
+        models.SpringBlockChain(3, v0=1.5, m=(1.0, 2.0, 3.0), friction=models.Coulomb()),
+        models.SpringBlockChain(2, friction=(models.Coulomb(), models.Stribeck()), c=0.2),
+        models.SingleMassBelt(),
+        models.SingleMassBelt(c=0.1, forces=models.HarmonicForcing(F=0.3, Omega=1.2)),
+        models.BeltSystem([[2.0, -1.0], [-1.0, 2.0]], forces=models.CubicSpring(mass=2)),
+        models.BeltSystem(np.eye(2), damping=0.1 * np.eye(2), m=(1.0, 3.0), initial=(0, 0, 1, 0)),
+        models.TwoMassBelt(v0=1.0, k2=3.0),
+    ],
+    ids=repr,
+)
+def test_a_systems_repr_is_its_constructor_call(system):
+    """The repr names the constructor's arguments (``n``, ``friction``), not the fields
+    they are stored in (``blocks``, ``friction_law``): evaluated, it builds the same
+    system (its structure, its parameter values); the defaults are left out."""
+    from stickslip_jax.api._classify import system_structure
+
+    text = repr(system)
+    assert "blocks" not in text and "friction_law" not in text
+    back = eval(text, {**vars(models), "np": np})
+    assert type(back) is type(system)
+    assert system_structure(back) == system_structure(system)
+    assert models.parameter_values(back) == models.parameter_values(system)
+    assert repr(models.SingleMassBelt()) == "SingleMassBelt()"
+    assert repr(models.SpringBlockChain()) == "SpringBlockChain(5)"
+
+
 def test_the_documented_recipe_for_a_law_works():
     """``parameter_info = {...}`` without an annotation works as ``ClassVar`` does (it
     did not: a stringified AbstractClassVar made it a field); a law that forgets it is

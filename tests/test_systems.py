@@ -178,7 +178,7 @@ def test_gradients_of_the_coulomb_cycle_are_analytic():
     m, k, fs, fk, v0 = 1.5, 2.0, 1.0, 0.4, 0.3
     system = models.SingleMassBelt(m=m, k=k, friction=models.Coulomb(static=fs, kinetic=fk))
     radius = np.sqrt(((fs - fk) / k) ** 2 + m * v0**2 / k)
-    start = {"y0": (0.0, v0), "t_end": 240.0, "t_transient": 120.0}
+    start = {"y0": (0.0, v0), "t_end": 30.0, "t_transient": 15.0}  # on the cycle at once
     with jax.enable_x64(True):
         grads = jax.grad(
             lambda v, kin: ss.amplitudes(v, system=system, kinetic=kin, **start)[0], (0, 1)

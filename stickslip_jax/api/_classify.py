@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import numpy as np
 import xarray as xr
@@ -70,7 +71,7 @@ def system_structure(system: AbstractBeltSystem) -> dict:
     return {
         "class": f"{type(system).__module__}.{type(system).__qualname__}",
         "n": int(system.n),
-        "template": repr(template),
+        "template": eqx.tree_pformat(template),  # the fields (a repr shows the arguments)
         "data": data,
     }
 

@@ -12,7 +12,6 @@ and one friction law ``T_i`` per mass.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import ClassVar
 
 import equinox as eqx
@@ -20,9 +19,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._base import AbstractBeltSystem, AbstractForce, AbstractFriction, per_mass
-from ._forces import CubicSpring, HarmonicForcing
 from ._friction import Coulomb, CubicFriction, InverseVelocity
 from ._parameters import ParameterInfo
+from ._system_arguments import (
+    constructor_repr,
+    extra_forces,
+    forces_tuple,
+    friction_argument,
+    scalar_or_tuple,
+)
 
 __all__ = ["BeltSystem", "SingleMassBelt", "SpringBlockChain", "TwoMassBelt"]
 
@@ -33,58 +38,6 @@ _DAMP = {"units": "N s m-1", "lower": 0.0}
 #: Default laws (Modules are immutable, so one instance serves every default).
 _COULOMB = Coulomb()
 _INVERSE = InverseVelocity()
-
-
-def _forces_tuple(forces, n: int) -> tuple[AbstractForce, ...]:
-    if forces is None:
-        return ()
-    forces = tuple(forces) if isinstance(forces, tuple | list) else (forces,)
-    for f in forces:  # a class or a name given instead is refused here, not iterated
-        if not isinstance(f, AbstractForce):
-            raise TypeError(
-                "`forces` must be stickslip_jax.models.AbstractForce instances (e.g. "
-                f"models.HarmonicForcing(F=0.3)), got {f!r}."
-            )
-        if isinstance(f, HarmonicForcing | CubicSpring) and f.mass is not None and f.mass > n:
-            raise ValueError(
-                f"{type(f).__name__}(mass={f.mass}) acts on mass {f.mass}, but the system "
-                f"has {n} mass(es): use 1 .. {n}, or mass=None for every mass."
-            )
-    return forces
-
-
-def _friction_arg(friction, n: int):
-    if isinstance(friction, AbstractFriction):
-        return friction
-    if isinstance(friction, Sequence) and not isinstance(friction, str):
-        laws = tuple(friction)
-        if len(laws) != n or not all(isinstance(f, AbstractFriction) for f in laws):
-            raise TypeError(
-                f"`friction` must be one friction law for every mass or a sequence of {n} "
-                f"laws (stickslip_jax.models.AbstractFriction), got {friction!r}."
-            )
-        return laws
-    raise TypeError(
-        "`friction` must be a friction law (a stickslip_jax.models.AbstractFriction, e.g. "
-        f"models.Coulomb(...)) or one per mass, got {friction!r}."
-    )
-
-
-def _scalar_or_tuple(name: str, value, length: int):
-    """A number, or a sequence of ``length`` numbers as a tuple of floats."""
-    if isinstance(value, Sequence | np.ndarray) and not isinstance(value, str):
-        values = tuple(float(v) for v in np.asarray(value, np.float64).reshape(-1))
-        if len(values) != length:
-            raise ValueError(f"`{name}` must be one number or {length} numbers, got {value!r}.")
-        return values
-    return value
-
-
-def _extra(forces: tuple[AbstractForce, ...], t, x, v):
-    total = jnp.zeros_like(x)
-    for f in forces:
-        total = total + f(t, x, v)
-    return total
 
 
 class TwoMassBelt(AbstractBeltSystem):
@@ -201,10 +154,15 @@ class SingleMassBelt(AbstractBeltSystem):
         forces=(),
     ):
         self.v0, self.m, self.k, self.c = v0, m, k, c
-        self.friction_law = _friction_arg(friction, 1)
+        self.friction_law = friction_argument(friction, 1)
         if isinstance(self.friction_law, tuple):
             (self.friction_law,) = self.friction_law
-        self.forces = _forces_tuple(forces, 1)
+        self.forces = forces_tuple(forces, 1)
+
+    def __repr__(self):
+        v = ("v0", self.v0, 0.5), ("m", self.m, 1.0), ("k", self.k, 1.0), ("c", self.c, 0.0)
+        laws = ("friction", self.friction_law, _COULOMB), ("forces", self.forces, ())
+        return constructor_repr(self, (), v + laws)
 
     @property
     def n(self) -> int:
@@ -217,7 +175,7 @@ class SingleMassBelt(AbstractBeltSystem):
         return jnp.reshape(jnp.asarray(self.m), (1,))
 
     def applied_forces(self, t, x, v):
-        return -self.k * x - self.c * v + _extra(self.forces, t, x, v)
+        return -self.k * x - self.c * v + extra_forces(self.forces, t, x, v)
 
     def friction(self):
         return self.friction_law
@@ -293,12 +251,18 @@ class SpringBlockChain(AbstractBeltSystem):
             raise ValueError(f"`n` (the number of blocks) must be a positive integer, got {n!r}.")
         self.blocks = int(n)
         self.v0 = v0
-        self.m = _scalar_or_tuple("m", m, self.blocks)
-        self.k_p = _scalar_or_tuple("k_p", k_p, self.blocks)
-        self.c = _scalar_or_tuple("c", c, self.blocks)
-        self.k_c = _scalar_or_tuple("k_c", k_c, self.blocks - 1)
-        self.friction_law = _friction_arg(friction, self.blocks)
-        self.forces = _forces_tuple(forces, self.blocks)
+        self.m = scalar_or_tuple("m", m, self.blocks)
+        self.k_p = scalar_or_tuple("k_p", k_p, self.blocks)
+        self.c = scalar_or_tuple("c", c, self.blocks)
+        self.k_c = scalar_or_tuple("k_c", k_c, self.blocks - 1)
+        self.friction_law = friction_argument(friction, self.blocks)
+        self.forces = forces_tuple(forces, self.blocks)
+
+    def __repr__(self):
+        v = ("v0", self.v0, 1.0), ("m", self.m, 1.0), ("k_c", self.k_c, 1.0)
+        v += ("k_p", self.k_p, 1.0), ("c", self.c, 0.0)
+        laws = ("friction", self.friction_law, _INVERSE), ("forces", self.forces, ())
+        return constructor_repr(self, (self.blocks,), v + laws)
 
     @property
     def n(self) -> int:
@@ -317,7 +281,7 @@ class SpringBlockChain(AbstractBeltSystem):
             pull = per_mass(self.k_c, n - 1) * (x[1:] - x[:-1])  # spring j between j, j+1
             zero = jnp.zeros((1,), x.dtype)
             force = force + jnp.concatenate([pull, zero]) - jnp.concatenate([zero, pull])
-        return force + _extra(self.forces, t, x, v)
+        return force + extra_forces(self.forces, t, x, v)
 
     def friction(self):
         return self.friction_law
@@ -372,15 +336,23 @@ class BeltSystem(AbstractBeltSystem):
             raise ValueError(f"`damping` must be a finite {n} x {n} matrix, got {damping!r}.")
         self.stiffness, self.damping = K, C
         self.v0 = v0
-        self.m = _scalar_or_tuple("m", m, n)
-        self.friction_law = _friction_arg(friction, n)
-        self.forces = _forces_tuple(forces, n)
+        self.m = scalar_or_tuple("m", m, n)
+        self.friction_law = friction_argument(friction, n)
+        self.forces = forces_tuple(forces, n)
         if initial is None:
             initial = (0.01, 0.0) * n
         initial = tuple(float(v) for v in np.asarray(initial, np.float64).reshape(-1))
         if len(initial) != 2 * n:
             raise ValueError(f"`initial` must have 2 n = {2 * n} entries, got {len(initial)}.")
         self.initial = initial
+
+    def __repr__(self):
+        n = self.n
+        damping = None if not np.any(self.damping) else self.damping
+        v = ("m", self.m, 1.0), ("damping", damping, None), ("v0", self.v0, 1.0)
+        laws = ("friction", self.friction_law, _COULOMB), ("forces", self.forces, ())
+        initial = ("initial", self.initial, (0.01, 0.0) * n)
+        return constructor_repr(self, (self.stiffness,), (*v, *laws, initial))
 
     @property
     def n(self) -> int:
@@ -395,7 +367,7 @@ class BeltSystem(AbstractBeltSystem):
     def applied_forces(self, t, x, v):
         K = jnp.asarray(self.stiffness, x.dtype)
         C = jnp.asarray(self.damping, x.dtype)
-        return -(K @ x) - C @ v + _extra(self.forces, t, x, v)
+        return -(K @ x) - C @ v + extra_forces(self.forces, t, x, v)
 
     def friction(self):
         return self.friction_law
