@@ -156,3 +156,11 @@ def test_periodicity_strips_for_a_line():
     assert artists["oscillators"] == [1, 2, 3]
     _, _, one = plotting.plot_periodicity_map(ds, 2)
     assert _mesh_codes(one["mesh"]).shape == (1, 4)
+    # A chosen order; of five, the first four by default with a warning (every strip
+    # plot does so: a 50-block chain drew 50 strips here).
+    _, _, two = plotting.plot_periodicity_map(ds, [3, 1])
+    assert two["oscillators"] == [3, 1]
+    np.testing.assert_array_equal(_mesh_codes(two["mesh"]), _mesh_codes(artists["mesh"])[[2, 0]])
+    with pytest.warns(UserWarning, match=r"first 4 of 5 .*oscillator=\[2, 3, 4, 5\]"):
+        _, _, five = plotting.plot_periodicity_map(make_orbits(n_osc=5))
+    assert five["oscillators"] == [1, 2, 3, 4]

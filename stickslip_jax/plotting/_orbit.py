@@ -33,6 +33,7 @@ from ._common import (
     param_text,
     require_vars,
     resolve_oscillator,
+    resolve_oscillators,
     select_oscillators,
     with_oscillator_coord,
 )
@@ -231,13 +232,18 @@ def plot_periodicity_map(
     "maxima"))``): ``period 1 .. n`` light to dark, then aperiodic regular and chaotic
     (the twin test's verdict where the maxima do not repeat); ``no maxima`` pale. Only
     the period orders that occur get a legend entry. A 1-D sweep is drawn as one strip
-    per oscillator (all of them when ``oscillator`` is None).
+    per oscillator, like :func:`plot_chaos_strips`.
 
     Parameters
     ----------
     ds : xarray.Dataset
         With ``periodicity`` (CF flags) and ``status``.
-    oscillator, x, y, ax, title, legend, legend_counts
+    oscillator : int or sequence of int, optional
+        Map: which oscillator (default the first). Strips: one label or a list of
+        labels, one strip each in that order (default: all when there are at most 4,
+        else the first 4 and a ``UserWarning``), as ``oscillators`` of
+        :func:`plot_chaos_strips`.
+    x, y, ax, title, legend, legend_counts
         As in :func:`plot_stick_class_map`.
 
     Returns
@@ -253,7 +259,7 @@ def plot_periodicity_map(
     swept = [d for d in first.dims if d != "oscillator"]
     strips = y is None and sum(first.sizes[d] > 1 for d in swept) <= 1
     if strips:
-        oscs = oscs_all if oscillator is None else [resolve_oscillator(oscs_all, oscillator)]
+        oscs = resolve_oscillators(oscs_all, oscillator, arg="oscillator")
         sel = select_oscillators(ds, "periodicity", oscs)
     else:
         oscs = [resolve_oscillator(oscs_all, oscillator)]
