@@ -71,7 +71,7 @@ def test_lyapunov_lorenz():
     np.testing.assert_allclose(lam, 0.906, atol=0.03)
 
 
-@pytest.mark.parametrize("zeta", [0.0, 0.1])
+@pytest.mark.parametrize("zeta", [0.0, 0.1, 0.5])
 def test_lyapunov_linear_oscillator(zeta):
     # x'' + 2 zeta omega x' + omega^2 x = 0 (underdamped): lambda = -zeta omega exactly.
     omega = 2.0
@@ -84,6 +84,19 @@ def test_lyapunov_linear_oscillator(zeta):
     )
     # Finite-time bias: ln(ratio of the separation's norm over one cycle) / 200.
     assert abs(float(lam) + zeta * omega) < 0.01
+
+
+def test_lyapunov_of_steady_sliding_is_the_damping_rate():
+    """A damped mass sliding steadily on a Coulomb contact (its velocity never reaches
+    the belt's) decays as the linear oscillator ``x'' = -k (x - 1) - c x'``: lambda =
+    -c / (2 m) = -0.1 s-1. At a separation of 1e-8 against the solve's 1e-10 tolerance
+    the long steps on the equilibrium gave -0.094."""
+    system = ss.models.SingleMassBelt(c=0.2, friction=ss.models.Coulomb(static=1.0, kinetic=1.0))
+    ds = ss.classify_grid(
+        system, v0=1.0, y0=(1.2, 0.0), t_end=20.0, t_transient=10.0, indicators="lyapunov"
+    )
+    assert int(ds.status) == 0 and int(ds.lyapunov_status) == 0
+    np.testing.assert_allclose(float(ds.lyapunov), -0.1, rtol=2e-3)
 
 
 def test_lyapunov_exponent_validates_arguments():
@@ -286,8 +299,8 @@ def exact_benettin(point, total, segment=10.0, d0=1e-9):
 @pytest.mark.parametrize("point", [FIG7, STRONG])
 def test_lyapunov_values_against_exact_benettin(point):
     """Over 1000 s after the transient the library's exponent and Benettin's on the
-    exact flow agree within 30 % (measured: Fig. 7 0.0597 and 0.0597 s-1, the strong
-    point 0.109 and 0.090 s-1; over 300 s 0.062 / 0.038 and 0.123 / 0.098: finite-time
+    exact flow agree within 30 % (measured: Fig. 7 0.0576 and 0.0575 s-1, the strong
+    point 0.118 and 0.104 s-1; over 300 s 0.052 / 0.038 and 0.122 / 0.085: finite-time
     exponents of a chaotic flow spread that much)."""
     ds = ss.classify_grid(
         v0=point[0], T01=point[1], T02=point[2], indicators=(ss.LyapunovExponent(time=1060.0),)

@@ -29,11 +29,16 @@ __all__ = [
     "lyapunov_exponent",
 ]
 
-#: Default initial separation of Benettin's method, per dtype.
-DEFAULT_SEPARATION: dict[str, float] = {"float64": 1e-8, "float32": 1e-3}
+#: Default initial separation of Benettin's method, per dtype: 1e-6 in float64, four
+#: orders above the solve's ``atol``. The step-size control holds each step's local
+#: error to the tolerance, not to a fraction of the separation: at ``1e-8`` a flow that
+#: settles on an equilibrium, where the steps grow long, got its exponent 6 % off (a
+#: damped mass in steady sliding, -0.0938 against the analytic -0.1 s-1, -0.09999 at
+#: ``1e-6``); the exponents of the paper's regular points are the same to 1e-5 s-1.
+DEFAULT_SEPARATION: dict[str, float] = {"float64": 1e-6, "float32": 1e-3}
 #: Default tolerances of the Benettin solve, per dtype: tighter than the twin test's
-#: ``1e-8``, so that the local error of each step stays far below the separation
-#: ``d0 = 1e-8``. (Measured over 300 s: the regular points of the paper's Figs. 9-11
+#: ``1e-8``, so that the local error of each step stays far below the separation.
+#: (Measured over 300 s with ``d0 = 1e-8``: the regular points of the paper's Figs. 9-11
 #: give ``|lambda| <= 0.0043 s-1`` at both ``1e-8`` and ``1e-10``; the chaotic point of
 #: Fig. 7 gives 0.067 and 0.062 s-1, finite-time exponents of two trajectories that
 #: separate; ``1e-8`` costs 0.72 times as much, see ``benchmarks/indicators.py``.)
@@ -155,7 +160,7 @@ def lyapunov_exponent(
     t_transient: ArrayLike,
     t_end: ArrayLike,
     renormalisation: ArrayLike = 1.0,
-    separation: ArrayLike = 1e-8,
+    separation: ArrayLike = 1e-6,
     direction: ArrayLike | None = None,
     solver: diffrax.AbstractAdaptiveSolver | None = None,
     rtol: float = 1e-10,
@@ -175,7 +180,10 @@ def lyapunov_exponent(
 
     with ``t_ref`` the first step end at or after ``t_transient`` (the steps are clipped
     to end there) and the last partial interval included. Jittable and vmappable;
-    ``y0`` is a 1-D array. Returns a scalar [1/time].
+    ``y0`` is a 1-D array. Returns a scalar [1/time]. The default ``separation = 1e-6``
+    lies four orders above ``atol``, as the step-size control holds the local error to
+    the tolerance, not to the separation (at ``1e-8`` a damped oscillator's
+    ``-zeta omega = -1`` came out -1.024; -1.003 now).
 
     Example (Lorenz, known value about 0.906):
 

@@ -78,14 +78,19 @@ class LyapunovExponent(AbstractIndicator):
       ``ln(|f(y_end)| / |f(y_ref)|) / (t - t_ref)`` (the separation ends up along the
       flow, whose speed varies around the cycle): over the paper's 60 s window
       (``time = 120``) the paper's regular points of Figs. 9-11 give 0.007 .. 0.015
-      s-1, overlapping the 0.031 s-1 of the chaotic point of Fig. 7; over 300 s they
-      give -0.00001 .. 0.0043 s-1 and Fig. 7 0.062 s-1 (over 1000 s: ``|lambda| <=
-      0.0003`` and 0.060 s-1).
+      s-1, overlapping the 0.032 s-1 of the chaotic point of Fig. 7; over 300 s they
+      give -0.00001 .. 0.0043 s-1 and Fig. 7 0.052 s-1 (over 1000 s: ``|lambda| <=
+      0.0003`` and 0.058 s-1; Benettin on the exact flow: 0.0575-0.0596).
       Cost is linear in ``time``.
     - ``renormalisation``: period of the renormalisation [s]; default 1 s (a third
       of a typical oscillation; growth factors stay below ``e`` for ``lambda < 1``).
-    - ``separation``: initial and renormalised separation ``d0``; default ``1e-8``
-      in float64 (``1e-3`` in float32, where the exponent is unreliable).
+    - ``separation``: initial and renormalised separation ``d0``; default ``1e-6``
+      in float64 (``1e-3`` in float32, where the exponent is unreliable): four orders
+      above ``atol``, since the step-size control holds each step's error to the
+      tolerance, not to the separation. At ``1e-8`` a mass settling into steady
+      sliding, where the steps grow long, gave -0.094 against the analytic -0.1 s-1
+      (-0.09999 at ``1e-6``); on the exact flow Benettin's estimate is the same from
+      ``d0 = 1e-9`` to ``1e-6``.
     - ``rtol``, ``atol``: tolerances of this solve; default ``1e-10`` in float64
       (``1e-6`` in float32), tighter than the twin test's ``1e-8``.
 
@@ -97,7 +102,7 @@ class LyapunovExponent(AbstractIndicator):
     ``benchmarks/indicators_results.md``).
 
     Over the longer record it also finds chaos that sets in after the paper's window:
-    on the coarse sections 13 points have ``lambda > 0.01 s-1`` but twin-test
+    on the coarse sections 11 points have ``lambda > 0.01 s-1`` but twin-test
     divergences below ``alpha``; at (0.1, 35, 19.62), (0.1, 40, 19.62) and (3.4, 40,
     19.62) the exact reference confirms that a ``1e-9`` separation grows at 0.05-0.07
     s-1, but exceeds ``1e-6`` only after 150-210 s.
