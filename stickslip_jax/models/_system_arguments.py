@@ -74,11 +74,16 @@ def extra_forces(forces: tuple[AbstractForce, ...], t, x, v):
     return total
 
 
+def _plain(value) -> bool:
+    """A Python number or a tuple of them (not an array or a tracer, whose ``==`` is an
+    array)."""
+    if type(value) is tuple:
+        return all(type(v) in (int, float) for v in value)
+    return type(value) in (int, float)
+
+
 def _is_default(value, default) -> bool:
-    if value is default:
-        return True
-    plain = (int, float, tuple)
-    return type(value) in plain and type(default) in plain and value == default
+    return value is default or (_plain(value) and _plain(default) and value == default)
 
 
 def _argument_repr(value) -> str:
