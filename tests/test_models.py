@@ -230,6 +230,22 @@ def test_a_systems_repr_is_its_constructor_call(system):
     assert repr(models.SpringBlockChain()) == "SpringBlockChain(5)"
 
 
+def test_a_traced_systems_repr_shows_its_tracers():
+    """Under ``jit`` (a debugging print) a parameter tuple holding a tracer is shown as
+    such: only plain numbers are compared with the defaults (a tracer's ``==`` is an
+    array, whose truth value would raise)."""
+    shown = []
+
+    @jax.jit
+    def traced(mass):
+        chain = models.with_parameters(models.SpringBlockChain(2, m=(1.0, 1.0)), {"m_1": mass})
+        shown.append(repr(chain))
+        return mass
+
+    traced(2.0)
+    assert shown[0].startswith("SpringBlockChain(2, m=(weak_f64[], 1.0)")
+
+
 def test_the_documented_recipe_for_a_law_works():
     """``parameter_info = {...}`` without an annotation works as ``ClassVar`` does (it
     did not: a stringified AbstractClassVar made it a field); a law that forgets it is
