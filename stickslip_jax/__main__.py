@@ -269,15 +269,19 @@ def _layout(args) -> tuple[dict[str, np.ndarray], dict[str, float], str, str]:
     for name, values in args.set:
         if values.size != 1:
             raise ValueError(f"--set {name}= takes one value, got {values.tolist()}")
-    grid = dict(args.grid)
+    default = not args.grid and args.model != "two_mass"  # the model's default grid
+    grid = _default_grid(args.model) if default else dict(args.grid)
     fixed = {name: float(values[0]) for name, values in args.set}
     both = [name for name in fixed if name in grid]
+    if both and default:
+        raise ValueError(
+            f"--set {both[0]}= fixes an axis of the default grid of --model {args.model} "
+            f"({' x '.join(grid)}): give every axis as --grid NAME=RANGE"
+        )
     if both:
         raise ValueError(f"{both[0]} is both a --grid axis and a --set value; give one of them")
     if args.grid or args.model != "two_mass":
-        if not args.grid:
-            grid = _default_grid(args.model)
-        elif args.section is not None:
+        if args.grid and args.section is not None:
             name, value = args.section
             if name in grid or name in fixed:
                 option = "--grid" if name in grid else "--set"
@@ -330,6 +334,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import stickslip_jax as ss
 
+    from .io._files import atomic_write
     from .sweep import make_grid
 
     system = _model(args.model, 5 if args.blocks is None else args.blocks)
@@ -361,7 +366,7 @@ def main(argv: list[str] | None = None) -> int:
     ds = ss.classify_grid(system, **options, **grid, **fixed, progress=not args.no_progress)
     elapsed = time.perf_counter() - start
     nc = args.output / f"{stem}.nc"
-    ds.to_netcdf(nc)
+    atomic_write(nc, ds.to_netcdf)  # an interrupted write keeps an earlier file whole
     print(f"wrote {nc}")
     if plot:
         import matplotlib
@@ -375,7 +380,9 @@ def main(argv: list[str] | None = None) -> int:
             ds, x=names[0], y=names[1] if len(names) > 1 else None, oscillators=shown
         )
         png = args.output / f"{stem}.png"
-        result.fig.savefig(png, dpi=110, bbox_inches="tight")
+        atomic_write(
+            png, lambda tmp: result.fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
+        )
         more = ds.sizes["oscillator"] - len(shown)
         print(f"wrote {png}" + (f" (oscillators 1-{len(shown)}; all in {nc.name})" if more else ""))
     elif not args.no_plot:

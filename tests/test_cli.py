@@ -53,6 +53,9 @@ SMALL = ["--v0", "1", "--T0", "10", "--no-progress"]
         (["--grid", "T03=1,2"], "unknown parameter(s) ['T03'] of --model two_mass"),
         (["--set", "mass=1"], "unknown parameter(s) ['mass']"),
         (["--blocks", "3"], "--blocks belongs to --model chain"),
+        # an axis of another model's default grid (was a TypeError after computing began)
+        (["--model", "single_mass", "--set", "v0=1"], "--set v0= fixes an axis of the default"),
+        (["--model", "chain", "--set", "delta=2"], "grid of --model chain (v0 x delta)"),
         # values the library refuses, refused up front with its message (5)
         (["--chunk-size", "0"], "`chunk_size` must be a positive integer, got 0"),
         (["--v0", "1,1"], "`v0` has repeated grid values"),
@@ -164,3 +167,37 @@ def test_no_traceback_from_the_command(tmp_path):
     assert run.returncode == 2 and "Traceback" not in run.stderr, run.stderr
     assert "error: --output '/proc/stickslip_x': cannot write there" in run.stderr
     assert run.stdout == ""
+
+
+def test_an_interrupted_write_keeps_the_earlier_file(monkeypatch, tmp_path, capsys):
+    """Ctrl-C while the netCDF file is written: the file of the earlier run stays whole
+    (it was truncated in place), and no temporary file is left."""
+
+    def stand_in(system, *, v0, T01, **kwargs):
+        shape = (v0.size, T01.size, 2)
+        return xr.Dataset(
+            {
+                "chaotic": (("v0", "T01", "oscillator"), np.zeros(shape, np.int8)),
+                "stick_class": (("v0", "T01", "oscillator"), np.ones(shape, np.int8)),
+                "brief_stick": (("v0", "T01", "oscillator"), np.zeros(shape, np.int8)),
+                "status": (("v0", "T01"), np.zeros(shape[:2], np.int8)),
+            },
+            coords={"v0": v0, "T01": T01, "oscillator": [1, 2]},
+        )
+
+    monkeypatch.setattr(ss, "classify_grid", stand_in)
+    argv = [*SMALL, "--no-plot", "--output", str(tmp_path)]
+    assert main(argv) == 0
+    nc = tmp_path / "section_T02_19.62.nc"
+    earlier = nc.read_bytes()
+
+    def interrupted(self, path, *args, **kwargs):
+        with open(path, "wb") as f:
+            f.write(earlier[:100])
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        main(argv)
+    assert nc.read_bytes() == earlier
+    assert sorted(p.name for p in tmp_path.iterdir()) == [nc.name]

@@ -94,3 +94,34 @@ def test_cluster_same_as_local_and_survives_a_killed_worker(tmp_path, reference,
     # Blocks stored before the kill were not rewritten by the retried tasks: their
     # values are still the reference's (the whole result is, bit for bit).
     np.testing.assert_array_equal(result["ds"].n_steps.values, reference.n_steps.values)
+
+
+def test_two_stores_of_one_configuration_on_one_client(tmp_path, reference, monkeypatch):
+    """A second sweep of the same configuration into another store, while the first
+    one's tasks are still running on the same client, computes its own store (its
+    tasks' keys are not the first one's)."""
+    import threading
+
+    monkeypatch.setenv("STICKSLIP_JAX_TEST_CHUNK_SLEEP", "1")
+    result = {}
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+        ) as lc,
+        distributed.Client(lc) as client,
+    ):
+
+        def first():
+            result["a"] = ss.classify_grid(**KW, store=tmp_path / "a.zarr", client=client)
+
+        thread = threading.Thread(target=first)
+        thread.start()
+        deadline = time.monotonic() + 120
+        while not ((tmp_path / "a.zarr").exists() and ss.store_status(tmp_path / "a.zarr").done):
+            assert thread.is_alive() and time.monotonic() < deadline
+            time.sleep(0.05)
+        monkeypatch.delenv("STICKSLIP_JAX_TEST_CHUNK_SLEEP")
+        b = ss.classify_grid(**KW, store=tmp_path / "b.zarr", client=client)
+        thread.join(timeout=120)
+    same(b, reference)
+    same(result["a"], reference)

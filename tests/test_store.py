@@ -216,6 +216,18 @@ def test_other_configuration_is_refused(tmp_path, reference):
         ss.classify_grid(**KW, store=other / "notes.txt")
 
 
+def test_refusal_names_where_a_long_axis_differs(tmp_path):
+    """Two axes of one length and the same ends: the refusal says where they differ
+    (it read '5 values 1.0 .. 3.5 -> 5 values 1.0 .. 3.5'; the Zarr store's refusal
+    is the same function's)."""
+    v0 = [1.0, 2.5, 2.75, 3.0, 3.5]
+    ss.classify_grid(**{**KW, "v0": v0}, store=tmp_path / "sweep")
+    with pytest.raises(ss.StoreError) as info:
+        ss.classify_grid(**{**KW, "v0": [1.0, 2.5, 2.8, 3.0, 3.5]}, store=tmp_path / "sweep")
+    assert "grid.axes.v0: 5 values 1.0 .. 3.5 -> 5 values 1.0 .. 3.5" in str(info.value)
+    assert "(first difference at index 2: 2.75 -> 2.8)" in str(info.value)
+
+
 def test_truncated_files_give_clear_errors(tmp_path, reference, caplog):
     caplog.set_level(logging.INFO, logger="stickslip_jax")
     path = tmp_path / "sweep"
@@ -474,6 +486,19 @@ def test_failure_isolation_summary(tmp_path, capsys):
     assert len(err.strip().splitlines()) <= 4, err
     ss.classify_grid(**KW, max_steps=500, store=path, progress=True)
     assert "resuming: 8/8 points already done" in capsys.readouterr().err
+
+
+def test_store_must_be_a_path(tmp_path, monkeypatch):
+    """An empty path is refused (it wrote a store into the current directory), and so
+    is a store that is no path, naming `store` (it was pathlib's TypeError)."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ValueError, match="`store` must name a directory"):
+        ss.classify_grid(**KW, store="")
+    assert list(tmp_path.iterdir()) == []
+    for store in (123, b"sweep", ["sweep"]):
+        with pytest.raises(TypeError, match="`store` must be a path"):
+            ss.classify_grid(**KW, store=store)
+    assert list(tmp_path.iterdir()) == []
 
 
 class _Tty(io.StringIO):

@@ -9,6 +9,7 @@ import os
 import re
 import sys
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -214,6 +215,15 @@ def test_zarr_read_only_and_full_disk(tmp_path, reference, caplog, monkeypatch):
     assert computed(caplog.text) == 2
     monkeypatch.setattr(files_module, "create_tmp", denied)
     same(ss.classify_grid(**KW, store=path), reference)  # complete: read without writing
+
+
+def test_an_interrupted_template_leaves_nothing(tmp_path, monkeypatch):
+    """Ctrl-C while the template is built leaves no temporary template behind."""
+    interrupted = mock.Mock(side_effect=KeyboardInterrupt)
+    monkeypatch.setattr(zarr_module.require_zarr(), "consolidate_metadata", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        ss.classify_grid(**KW, store=tmp_path / "sweep.zarr")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_zarr_store_of_another_system(tmp_path):

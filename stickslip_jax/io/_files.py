@@ -88,8 +88,18 @@ def config_differences(stored: Mapping, current: Mapping) -> list[str]:
     for key in sorted(set(a) | set(b)):
         va, vb = a.get(key, _MISSING), b.get(key, _MISSING)
         if va != vb:
-            diffs.append(f"{key}: {_show(va)} -> {_show(vb)}")
+            diffs.append(f"{key}: {_show(va)} -> {_show(vb)}{_first_difference(va, vb)}")
     return diffs
+
+
+def _first_difference(va, vb) -> str:
+    """Where two long lists of one length differ (their summaries read the same)."""
+    if not (isinstance(va, list) and isinstance(vb, list) and len(va) == len(vb) > 4):
+        return ""
+    k = next((i for i, (x, y) in enumerate(zip(va, vb, strict=True)) if x != y), None)
+    if k is None:
+        return ""
+    return f" (first difference at index {k}: {_show(va[k])} -> {_show(vb[k])})"
 
 
 def host() -> str:

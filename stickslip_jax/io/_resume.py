@@ -150,6 +150,15 @@ def run_with_store(
     ``client``, a ``dask.distributed.Client``, runs its blocks on the cluster).
     """
     points = grid.points
+    if not (isinstance(store, str | os.PathLike) and isinstance(os.fspath(store), str)):
+        raise TypeError(
+            f"`store` must be a path (a str or os.PathLike), got {type(store).__name__} {store!r}."
+        )
+    if not os.fspath(store):
+        raise ValueError(
+            f"`store` must name a directory, got {store!r} (an empty path would be the "
+            "current directory); leave `store` out for a sweep without a store."
+        )
     if wait is not None and not (is_real_number(wait) and wait >= 0):
         raise ValueError(f"`wait` must be a non-negative number of seconds or None, got {wait!r}.")
     index, count = _process_split(process_index, process_count)

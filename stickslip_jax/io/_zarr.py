@@ -249,8 +249,10 @@ class ZarrStore:
                 config_json=json.dumps(self.config, sort_keys=True),
             )
             zarr.consolidate_metadata(tmp, zarr_format=2)
-        except OSError as e:
+        except BaseException as e:  # Ctrl-C or any error: no half-built template left
             shutil.rmtree(tmp, ignore_errors=True)
+            if not isinstance(e, OSError):
+                raise
             raise self.write_failure("the template", e) from e
         try:
             os.rename(tmp, self.path)

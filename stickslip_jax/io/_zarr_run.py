@@ -17,6 +17,7 @@ import hashlib
 import logging
 import math
 import os
+import secrets
 import time
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
@@ -120,6 +121,11 @@ def _run_on_cluster(client, store: ZarrStore, sweep: Sweep, points, todo, bar, s
     blob = cloudpickle.dumps(sweep)
     x64 = np.dtype(sweep.dtype) == np.float64
     tasks = list(groups(todo, per_task))
+    # Keys unique to this call: Dask gives a submission whose key is still held the
+    # existing task's result, so a second sweep of the same configuration into another
+    # store on the same client (concurrently, or while the first one's tasks are still
+    # held) would get the first one's results and leave its own store empty.
+    call = secrets.token_hex(4)
     futures = {
         client.submit(
             _task,
@@ -130,7 +136,7 @@ def _run_on_cluster(client, store: ZarrStore, sweep: Sweep, points, todo, bar, s
             blocks,
             [_sub_points(store, points, [i]) for i in blocks],
             sleep,
-            key=f"stickslip_jax-block-{store.fingerprint[:12]}-{blocks[0]}",
+            key=f"stickslip_jax-block-{store.fingerprint[:12]}-{call}-{blocks[0]}",
             pure=False,
         ): blocks
         for blocks in tasks
