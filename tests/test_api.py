@@ -222,6 +222,8 @@ def test_main_job_small(tmp_path, capsys):
         ({"perturbation": 0.0}, "perturbation"),
         ({"y0": (0.0, 1.0)}, "y0"),
         ({"rtol": 0.0}, "rtol"),
+        ({"rtol": 1e-20}, "below the resolution of float64"),
+        ({"rtol": 1e-8, "dtype": "float32"}, "below the resolution of float32"),
         ({"max_steps": 0}, "max_steps"),
         ({"dtype": "int32"}, "dtype"),
         ({"solver": diffrax.Euler()}, "solver"),

@@ -334,6 +334,11 @@ def test_float32_refused():
         ss.amplitudes(2.5, 30.0, 19.62)
 
 
+def test_a_tolerance_below_float64_resolution_is_refused():
+    with pytest.raises(ValueError, match="below the resolution of float64"):
+        ss.amplitudes(2.5, 30.0, 19.62, rtol=1e-20)
+
+
 def test_invalid_vector_parameter():
     with pytest.raises(ValueError, match="v0"):
         ss.amplitudes(np.array([1.0, 2.0]), 30.0, 19.62)

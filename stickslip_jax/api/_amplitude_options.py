@@ -126,6 +126,10 @@ def make_config(
         raise ValueError(f"`smoothing` must lie in (0, 1) [m/s], got {smoothing!r}.")
     rtol = positive_number("rtol", default_tolerance(smoothing) if rtol is None else rtol)
     atol = positive_number("atol", default_tolerance(smoothing) if atol is None else atol)
+    if rtol < np.finfo(np.float64).eps:
+        raise ValueError(
+            f"`rtol` = {rtol!r} is below the resolution of float64 (2.22e-16): no step can meet it."
+        )
     if not (isinstance(max_steps, int | np.integer) and not isinstance(max_steps, bool)):
         raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
     if max_steps <= 0:

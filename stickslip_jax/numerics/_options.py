@@ -212,7 +212,7 @@ class Numerics(eqx.Module):
     - ``solver``: an explicit adaptive diffrax Runge-Kutta solver (default
       ``diffrax.Tsit5()``).
     - ``rtol``, ``atol``: tolerances of the PID step-size controller (default ``1e-8``
-      in float64, ``1e-6`` in float32).
+      in float64, ``1e-6`` in float32; an ``rtol`` below the dtype's ``eps`` is refused).
     - ``max_steps = 200_000``: the step budget of one solve (static; at most
       ``2**31 - 1``).
     - ``regularisation``: a :class:`Regularisation`, or its band as a float (default
@@ -271,6 +271,12 @@ class Numerics(eqx.Module):
         self.regularisation = regularisation
         self.escape_radius = positive_number("escape_radius", escape_radius)
         self.dtype = resolve_dtype(dtype).name
+        eps = float(np.finfo(self.dtype).eps)
+        if self.rtol is not None and self.rtol < eps:
+            raise ValueError(
+                f"`rtol` = {self.rtol!r} is below the resolution of {self.dtype} ({eps:.3g}): "
+                "no step can meet it, and every point would fail with max_steps_reached."
+            )
 
     def resolved_values(self) -> tuple[float, float, float]:
         """``(rtol, atol, band)`` with the dtype's defaults filled in."""
