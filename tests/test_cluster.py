@@ -7,6 +7,7 @@ each where the machine has two cores (the package's default: one per core)."""
 import os
 import signal
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -59,9 +60,14 @@ def cluster(tmp_path, monkeypatch):
         yield client
 
 
-def test_cluster_same_as_local_and_survives_a_killed_worker(tmp_path, reference, cluster):
+def test_cluster_same_as_local_and_survives_a_killed_worker(
+    tmp_path, reference, cluster, monkeypatch
+):
     client = cluster
-    path = tmp_path / "sweep.zarr"
+    # A relative path, from a working directory the workers do not share (they were
+    # started in the test's): the workers get it absolute ("no store at" before).
+    monkeypatch.chdir(tmp_path)
+    path = Path("sweep.zarr")
     pids = client.run(os.getpid)  # worker address -> pid
     assert len(pids) == 2
     future = client.submit(lambda: None)  # warm the scheduler

@@ -129,7 +129,7 @@ def _run_on_cluster(client, store: ZarrStore, sweep: Sweep, points, todo, bar, s
     futures = {
         client.submit(
             _task,
-            os.fspath(store.path),
+            os.path.abspath(store.path),  # a worker's working directory may differ
             store.config,
             blob,
             x64,
