@@ -306,7 +306,7 @@ def _layout(args) -> tuple[dict[str, np.ndarray], dict[str, float], str, str]:
                 f"give it as {option} VALUE, or every axis as --grid NAME=RANGE"
             )
     fixed[name] = value
-    return grid, fixed, f"section_{name}_{value:g}", f"section {name} = {value}"
+    return grid, fixed, f"section_{name}_{value:.12g}", f"section {name} = {value}"
 
 
 def _check_output(path: Path) -> None:

@@ -169,23 +169,37 @@ def test_no_traceback_from_the_command(tmp_path):
     assert run.stdout == ""
 
 
+def _stand_in(system, *, v0, T01, **kwargs):
+    """A classification Dataset of the section's shape, computed from nothing."""
+    shape = (v0.size, T01.size, 2)
+    return xr.Dataset(
+        {
+            "chaotic": (("v0", "T01", "oscillator"), np.zeros(shape, np.int8)),
+            "stick_class": (("v0", "T01", "oscillator"), np.ones(shape, np.int8)),
+            "brief_stick": (("v0", "T01", "oscillator"), np.zeros(shape, np.int8)),
+            "status": (("v0", "T01"), np.zeros(shape[:2], np.int8)),
+        },
+        coords={"v0": v0, "T01": T01, "oscillator": [1, 2]},
+    )
+
+
+def test_two_sections_get_two_files(monkeypatch, tmp_path, capsys):
+    """The file names carry the section's value to 12 digits: 19.620001 wrote over
+    19.62's files (``:g`` keeps 6), and 1234567 was named 1.23457e+06."""
+    monkeypatch.setattr(ss, "classify_grid", _stand_in)
+    for value in ("19.62", "19.620001", "1234567"):
+        assert (
+            main([*SMALL, "--no-plot", "--section", f"T02={value}", "--output", str(tmp_path)]) == 0
+        )
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == [f"section_T02_{v}.nc" for v in ("1234567", "19.62", "19.620001")]
+
+
 def test_an_interrupted_write_keeps_the_earlier_file(monkeypatch, tmp_path, capsys):
     """Ctrl-C while the netCDF file is written: the file of the earlier run stays whole
     (it was truncated in place), and no temporary file is left."""
 
-    def stand_in(system, *, v0, T01, **kwargs):
-        shape = (v0.size, T01.size, 2)
-        return xr.Dataset(
-            {
-                "chaotic": (("v0", "T01", "oscillator"), np.zeros(shape, np.int8)),
-                "stick_class": (("v0", "T01", "oscillator"), np.ones(shape, np.int8)),
-                "brief_stick": (("v0", "T01", "oscillator"), np.zeros(shape, np.int8)),
-                "status": (("v0", "T01"), np.zeros(shape[:2], np.int8)),
-            },
-            coords={"v0": v0, "T01": T01, "oscillator": [1, 2]},
-        )
-
-    monkeypatch.setattr(ss, "classify_grid", stand_in)
+    monkeypatch.setattr(ss, "classify_grid", _stand_in)
     argv = [*SMALL, "--no-plot", "--output", str(tmp_path)]
     assert main(argv) == 0
     nc = tmp_path / "section_T02_19.62.nc"
