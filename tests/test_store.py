@@ -228,6 +228,17 @@ def test_refusal_names_where_a_long_axis_differs(tmp_path):
     assert "(first difference at index 2: 2.75 -> 2.8)" in str(info.value)
 
 
+def test_a_stray_chunk_name_is_not_a_chunk(tmp_path, reference):
+    """A file named like a chunk but not as the store names them (``chunk-1.nc``, not
+    ``chunk-000001.nc``) does not mark chunk 1 done: the resume computes it (it took it
+    as done, then failed with FileNotFoundError opening ``chunk-000001.nc``)."""
+    path = tmp_path / "sweep"
+    ss.classify_grid(**KW, store=path)
+    (path / "chunk-000001.nc").rename(path / "chunk-1.nc")
+    assert ss.store_status(path).missing == (1,)
+    same(ss.classify_grid(**KW, store=path), reference)
+
+
 def test_truncated_files_give_clear_errors(tmp_path, reference, caplog):
     caplog.set_level(logging.INFO, logger="stickslip_jax")
     path = tmp_path / "sweep"

@@ -273,7 +273,7 @@ class ChunkStore:
         found = set()
         for name in os.listdir(self.path):
             m = _CHUNK_RE.match(name)
-            if m:
+            if m and name == self.chunk_path(int(m[1])).name:  # not a stray "chunk-1.nc"
                 found.add(int(m[1]))
         return {i for i in found if i < self.n_chunks}
 
