@@ -217,6 +217,16 @@ def test_zarr_read_only_and_full_disk(tmp_path, reference, caplog, monkeypatch):
     same(ss.classify_grid(**KW, store=path), reference)  # complete: read without writing
 
 
+def test_an_empty_directory_made_beforehand_is_used(tmp_path, reference):
+    """``mkdir sweep.zarr`` before the run (as the netCDF folder allows): the store is
+    made there (it was refused as "an empty directory"); reading it alone still is."""
+    path = tmp_path / "sweep.zarr"
+    path.mkdir()
+    with pytest.raises(ss.StoreError, match="is an empty directory"):
+        ss.combine_store(path)
+    same(ss.classify_grid(**KW, store=path), reference)
+
+
 def test_an_interrupted_template_leaves_nothing(tmp_path, monkeypatch):
     """Ctrl-C while the template is built leaves no temporary template behind."""
     interrupted = mock.Mock(side_effect=KeyboardInterrupt)

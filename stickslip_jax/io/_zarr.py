@@ -135,7 +135,10 @@ class ZarrStore:
         path = self.path
         if path.exists() and not path.is_dir():
             raise StoreError(f"store path {str(path)!r} exists and is not a directory.")
-        if not path.exists():
+        # An empty directory made beforehand (by hand, by a job script) is taken as the
+        # netCDF folder takes one: the template is renamed over it.
+        empty = path.is_dir() and not any(path.iterdir())
+        if not path.exists() or (empty and writable and outputs is not None):
             if not writable or outputs is None:
                 raise StoreError(f"no store at {str(path)!r}.")
             self._create(outputs)

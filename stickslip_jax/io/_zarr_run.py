@@ -171,8 +171,8 @@ def run_with_zarr(
 
     names = list(grid.points)
     outputs = None
-    if not os.path.exists(store):
-        outputs = output_shapes(sweep, names)
+    if not os.path.exists(store) or (os.path.isdir(store) and not os.listdir(store)):
+        outputs = output_shapes(sweep, names)  # a new store (or an empty directory)
     st = ZarrStore(store, config, outputs=outputs)
     sleep = float(os.environ.get(TEST_SLEEP_ENV, "0") or 0)
     present = st.present()
