@@ -246,3 +246,34 @@ def test_ensembles_agree_with_the_exact_reference(paper_points):
     assert (exact["fig7"] >= 0.9).all()
     for label in ("weak 1", "weak 2", "weak 3", "weak 4", "fig11b", "fig12"):
         assert ((exact[label] > 0) & (exact[label] < 1)).any(), label  # really uncertain
+
+
+def test_probability_is_the_exact_fraction_of_twins():
+    """A free mass (no spring, no friction) moving at ``u``: the divergence of twin ``k``
+    is analytic, ``D_k = perturbation * max(|cos + t_1 sin|, |cos + T sin|)`` of its
+    direction (``omega = 1`` s-1 without a spring; ``A = u (T - t_1) / 2``). With
+    ``alpha`` between the third and fourth largest ``D_k`` exactly 3 of 10 twins
+    diverge: ``chaos_probability`` must be 3 / 10 and, with ``p_regular = 0.3``, the
+    verdict regular (``p <= p_regular``). The mean over the twins was computed as a sum
+    times ``1 / 10``: 0.30000000000000004, uncertain."""
+    t1, t_end, u, pert, n_twins = 20.0, 40.0, 0.5, 0.005, 10
+    theta = ss.ensemble_directions(0, n_twins, 1)[:, 0]
+    c, s = theta[:, 0], theta[:, 1]
+    d = pert * np.maximum(np.abs(c + t1 * s), np.abs(c + t_end * s))
+    top = np.sort(d)[::-1]
+    assert top[2] - top[3] > 1e-3 * top[2]  # a clean gap: no rounding decides
+    alpha = 0.5 * (top[2] + top[3])
+    free = models.SingleMassBelt(k=0.0, friction=models.Coulomb(static=0.0, kinetic=0.0))
+    ensemble = ss.EnsembleTest(n_twins=n_twins, p_regular=0.3, p_chaotic=0.9)
+    ds = ss.classify_grid(
+        free,
+        v0=np.array([0.5]),
+        indicators=ensemble,
+        protocol=ss.Protocol(t_end=t_end, t_transient=t1, alpha=alpha, y0=(0.0, u)),
+    ).isel(v0=0, oscillator=0)
+    assert int(ds.status) == 0 and int(ds.ensemble_status) == 0
+    np.testing.assert_allclose(float(ds.amplitude), 0.5 * u * (t_end - t1), rtol=1e-12)
+    np.testing.assert_allclose(float(ds.divergence_median), np.median(d), rtol=1e-9)
+    assert float(ds.chaos_probability) == 3 / 10
+    np.testing.assert_allclose(float(ds.chaos_probability_error), math.sqrt(0.21 / 10), rtol=1e-15)
+    assert int(ds.chaos_verdict) == 0  # regular: p = 0.3 <= p_regular

@@ -412,3 +412,25 @@ def test_a_users_monitoring_indicator():
     assert np.all(steps > 0) and np.all(steps < ds.n_steps.values)
     for name in plain.data_vars:
         np.testing.assert_array_equal(ds[name].values, plain[name].values, err_msg=name)
+
+
+def test_stops_at_the_top_of_forced_swings_are_no_maxima():
+    """A forced mass on a belt at rest (Den Hartog's stop-and-go oscillator): at the end
+    of each swing it stops and sticks, then slides back. ``x_i'`` goes from ``+`` to 0,
+    not to ``-``: no maximum, as in the exact solution. The step into stick ends with
+    the slope snapped to 0, and its root fell at ``s = 1`` or an ulp away: stops were
+    counted by rounding (at F = 1 two stops and one break-away of the three stops at the
+    top, period_1; at F = 2 two of three, aperiodic_regular)."""
+    law = models.Coulomb(static=0.6, kinetic=0.5)
+    system = models.SingleMassBelt(v0=0.0, friction=law, forces=models.HarmonicForcing())
+    grid = {"F": np.array([1.0, 2.0]), "Omega": 0.5}
+    ds = ss.classify_grid(system, indicators=MAXIMA, t_end=60.0, t_transient=20.0, **grid)
+    assert (ds.status == 0).all()
+    for f in grid["F"]:
+        forced = models.with_parameters(system, {"F": f, "Omega": 0.5})
+        sol = T.solve_exact(forced, None, 60.0)
+        assert sum(b > 20.0 for _, b in sol.stick_intervals[0]) >= 3  # it stops, often
+        want = T.exact_maxima(sol, 0, 20.0, 60.0)[0].size
+        ours = ds.sel(F=f).isel(oscillator=0)
+        assert int(ours.n_maxima) == want == 0, (f, int(ours.n_maxima))
+        assert int(ours.periodicity) == CODE["no_maxima"]

@@ -119,3 +119,21 @@ def test_protocol_options_change_the_results_as_the_exact_solution_does():
     assert base9.brief_stick.values.any() and not delta.brief_stick.values.all()
     big = ss.classify_grid(v0=FIG9[0], T01=FIG9[1], T02=FIG9[2], perturbation=0.02)
     np.testing.assert_allclose(big.divergence.values, 4 * base9.divergence.values, rtol=0.1)
+
+
+@pytest.mark.parametrize(
+    ("t_end", "dt_save", "samples"), [(0.3, 0.1, 4), (0.9, 0.3, 4), (0.7, 0.05, 15)]
+)
+def test_simulate_time_grid_ends_at_t_end(t_end, dt_save, samples):
+    """``dt_save`` dividing ``t_end`` up to rounding: ``3 * 0.1 > 0.3`` put the last
+    sample past ``t_end`` (the solve raised "saveat.ts must lie between t0 and t1"),
+    ``3 * 0.3 < 0.9`` added a second sample an ulp before ``t_end``. The grid is
+    ``0, dt_save, ..., t_end``, the trajectory the exact one."""
+    system = models.SingleMassBelt(m=1.5, k=2.0, friction=models.Coulomb(static=1.0, kinetic=0.4))
+    traj = ss.simulate(system, t_end=t_end, dt_save=dt_save)
+    ts = traj.time.values
+    assert ts.size == samples and ts[-1] == t_end
+    np.testing.assert_allclose(ts, dt_save * np.arange(samples), rtol=0, atol=1e-12)
+    exact = reference.solve_exact(system, None, t_end).sample(ts)
+    np.testing.assert_allclose(traj.position.values[0], exact[:, 0], atol=1e-7)
+    np.testing.assert_allclose(traj.velocity.values[0], exact[:, 1], atol=1e-7)

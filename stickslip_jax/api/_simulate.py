@@ -79,7 +79,12 @@ def _times(ts, dt_save, t_end: float) -> np.ndarray:
             raise ValueError(f"`dt_save` must lie in (0, t_end], got {dt_save!r}.")
         n = int(np.floor(t_end / step + 1e-9))
         ts_np = np.linspace(0.0, n * step, n + 1)
-        if ts_np[-1] < t_end:
+        # ``n * step`` is ``t_end`` up to rounding (``3 * 0.1 > 0.3``, ``3 * 0.3 < 0.9``):
+        # the last sample is then ``t_end`` itself, not past it (which the solver
+        # refuses) nor a second sample an ulp before it.
+        if abs(ts_np[-1] - t_end) <= 1e-9 * step:
+            ts_np[-1] = t_end
+        elif ts_np[-1] < t_end:
             ts_np = np.append(ts_np, t_end)
         return ts_np
     ts_np = np.asarray(ts, dtype=np.float64)

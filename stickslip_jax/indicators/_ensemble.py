@@ -230,7 +230,12 @@ class EnsembleTest(AbstractIndicator):
         statuses = out.status
         status = statuses[jnp.argmax(statuses != 0)]
         d = safe_ratio(out.acc, point.amplitude[None])
-        p = jnp.mean((d > point.protocol.alpha).astype(dtype), axis=0)
+        # k / n_twins correctly rounded, from a table: XLA compiles the mean's division
+        # by the constant n_twins to a product with 1 / n_twins (3 of 10 twins gave
+        # 0.30000000000000004, above p_regular = 0.3).
+        count = jnp.sum(d > point.protocol.alpha, axis=0)
+        fractions = np.arange(self.n_twins + 1, dtype=dtype) / np.dtype(dtype).type(self.n_twins)
+        p = jnp.asarray(fractions)[count]
         err = jnp.sqrt(p * (1 - p) / self.n_twins)
         verdict = jnp.where(p <= self.p_regular, 0, jnp.where(p >= self.p_chaotic, 2, 1)).astype(
             jnp.int8

@@ -90,7 +90,8 @@ class MaximaIndicator(AbstractMonitoringIndicator):
     settles on the same cycle with a phase shift diverges without chaos), else
     ``chaotic`` when the twin test says so, else ``aperiodic_regular``; ``no_maxima``
     when ``x_i`` has no maximum in the window (an equilibrium, or a mass that never
-    turns back).
+    turns back, or only through a stop: ``x_i'`` from ``+`` to 0, stuck, on a belt at
+    rest).
 
     **Options:** ``max_maxima`` (static, default 32: the section's busiest point
     has 24 maxima in the 60 s window), ``max_order`` (static, default 10), ``cycles``

@@ -7,7 +7,8 @@ quadratic in the normalised time ``s``, crosses zero from ``+`` to ``-``: the
 boundary, ``x_i' = 0`` there) belongs to that step and a root at ``s = 0`` to none, so
 consecutive steps, which share the velocity at their common end, count it once. A stuck
 mass moves with the belt (``x_i' = v0``, the cubic is a line): it has no maximum unless
-the belt is at rest, and a plateau (slope identically zero) is none either.
+the belt is at rest, and a plateau (slope identically zero) is none either; nor is the
+end of a step into stick at ``v0 >= 0`` (the mass goes on with the belt, not back).
 """
 
 from __future__ import annotations
@@ -66,7 +67,12 @@ class MaximaMonitor(AbstractMonitor):
         x0, x1 = q0[0::2], q1[0::2]
         u0, u1 = q0[1::2], q1[1::2]
         found, s = step_maximum(x0, x1, u0, u1, h)
-        found = found & (t0 >= args.t_window)
+        # A mass that ends the step stuck on a belt at rest or moving forward goes on
+        # with ``x_i' = v0 >= 0``: it does not turn back there. The end slope snapped to
+        # ``v0 = 0`` put the root at ``s = 1`` or an ulp either side (a stop at the top
+        # of a forced swing counted or not by rounding).
+        stopped = (y1["stuck"][0] > 0.5) & (args.system.belt_velocity() >= 0)
+        found = found & (t0 >= args.t_window) & ~stopped
         value = hermite_value(x0, x1, u0, u1, h, s)
         time = t0 + s * h
         count = acc["count"]
