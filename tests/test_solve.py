@@ -210,3 +210,27 @@ def test_a_trial_step_outside_the_forces_domain_is_rejected_not_a_failure():
     ds = ss.classify_grid(with_root, v0=v0, r=0.0, y0=(-0.5, 0.0))
     np.testing.assert_array_equal(ds.status.values, [2, 2])
     assert (ds.n_steps.values < 100).all()
+
+
+def test_a_breakaway_between_the_stages_of_a_long_stuck_step_is_found():
+    # A forced Coulomb mass: stuck, it moves on a straight line that the step control
+    # integrates without error, so its steps grew to seconds, and the forcing passed
+    # the static limit between the stages of one step (exact break-away at t = 16.42):
+    # the mass stayed stuck until about 20.6 s, its positions then up to 1.1 m off and
+    # its amplitude 0.82 against the exact 0.43. Such a step is now rejected.
+    law = models.Coulomb(static=1.0, kinetic=0.5)
+    forced = models.SingleMassBelt(
+        v0=0.1, friction=law, forces=models.HarmonicForcing(F=0.5, Omega=1.3)
+    )
+    assert forced.explicit_time_dependence()
+    exact = reference.solve_exact(forced, None, 40.0)
+    assert 16.4 < exact.stick_intervals[0][1][1] < 16.45  # the second break-away
+    ts = np.linspace(0.0, 40.0, 801)
+    traj = ss.simulate(forced, ts=ts)
+    np.testing.assert_allclose(traj.position.values[0], exact.sample(ts)[:, 0], atol=1e-5)
+    ds = ss.classify_grid(forced, v0=0.1, t_end=40.0, t_transient=20.0)
+    want = reference.reference_indicators(forced, t_end=40.0, t_transient=20.0)
+    np.testing.assert_allclose(ds.amplitude.values.ravel(), want["A"], rtol=1e-4)
+    # The systems whose forces do not depend on time itself skip the check.
+    assert not models.TwoMassBelt().explicit_time_dependence()
+    assert not models.SpringBlockChain(3, forces=models.CubicSpring()).explicit_time_dependence()

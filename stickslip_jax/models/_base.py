@@ -142,6 +142,8 @@ class AbstractForce(eqx.Module):
     """
 
     parameter_info: eqx.AbstractClassVar[Mapping[str, ParameterInfo]]
+    #: Whether the force depends on ``t`` itself (``True`` unless declared).
+    explicit_time: ClassVar[bool] = True
 
     def __check_init__(self):
         _check_fields(self, self.parameter_info)
@@ -221,6 +223,12 @@ class AbstractBeltSystem(eqx.Module):
     @abc.abstractmethod
     def initial_state(self) -> tuple[float, ...]:
         """The default initial state ``(x_1, x_1', ..., x_n, x_n')`` [m, m/s]."""
+
+    def explicit_time_dependence(self) -> bool:
+        """Whether :meth:`applied_forces` depends on ``t`` itself (plain Python; ``True``
+        unless a subclass says otherwise): then a step that ends with a mass held also
+        checks its static limit inside the step (``numerics._field.hidden_breakaway``)."""
+        return True
 
     # -- derived (the same for every system) --------------------------------------------
 

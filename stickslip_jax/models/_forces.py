@@ -62,6 +62,7 @@ class CubicSpring(AbstractForce):
     """
 
     parameter_info: ClassVar = {"k3": ParameterInfo("cubic stiffness", "N m-3")}
+    explicit_time: ClassVar[bool] = False
     k3: float = 1.0
     mass: int | None = eqx.field(default=None, static=True)
 

@@ -107,6 +107,9 @@ class TwoMassBelt(AbstractBeltSystem):
         f2 = k2 * (x[0] - x[1])
         return jnp.stack([f1, f2])
 
+    def explicit_time_dependence(self) -> bool:
+        return False
+
     def friction(self):
         return CubicFriction(
             T0=jnp.stack([jnp.asarray(self.T01), jnp.asarray(self.T02)]),
@@ -179,6 +182,9 @@ class SingleMassBelt(AbstractBeltSystem):
 
     def friction(self):
         return self.friction_law
+
+    def explicit_time_dependence(self) -> bool:
+        return any(type(f).explicit_time for f in self.forces)
 
     def initial_state(self):
         return (0.0, 0.0)
@@ -286,6 +292,9 @@ class SpringBlockChain(AbstractBeltSystem):
     def friction(self):
         return self.friction_law
 
+    def explicit_time_dependence(self) -> bool:
+        return any(type(f).explicit_time for f in self.forces)
+
     def initial_state(self):
         state = []
         for j in range(1, self.n + 1):
@@ -371,6 +380,9 @@ class BeltSystem(AbstractBeltSystem):
 
     def friction(self):
         return self.friction_law
+
+    def explicit_time_dependence(self) -> bool:
+        return any(type(f).explicit_time for f in self.forces)
 
     def initial_state(self):
         return self.initial

@@ -20,6 +20,7 @@ __all__ = [
     "Args",
     "can_hold",
     "forces_of",
+    "hidden_breakaway",
     "interleave",
     "positions",
     "project",
@@ -145,6 +146,36 @@ def project(args: Args, t1, y0: dict, y1: dict) -> dict:
     snap_q = jnp.stack([jnp.zeros_like(snap), snap], axis=-1).reshape(copies, size)
     q = jnp.where(snap_q, v0, y1["q"])
     return {"q": q, "stuck": stuck.astype(y1["stuck"].dtype)}
+
+
+#: Interior times ``t0 + k h / 8`` (k = 1 .. 7) at which :func:`hidden_breakaway` looks.
+#: Three (``h / 4``) missed the excursion of ``tests/test_solve.py``'s forced mass in
+#: ``classify_grid``'s steps (amplitude 0.82 against 0.43); seven cost a forced single
+#: mass 1.34x its time (0.50 -> 0.67 s, 256 points), and nothing where no force depends
+#: on time itself. An excursion shorter than an eighth of a step can still be missed.
+_INTERIOR = tuple(k / 8 for k in range(1, 8))
+
+
+def hidden_breakaway(args: Args, t0, t1, y0: dict, y1: dict) -> Bool[Array, ""]:
+    """Whether a step hides a break-away: a mass stuck and held at both ends of the step
+    whose applied force exceeds its static limit at an interior time ``t0 + k h / 8``
+    (the state interpolated linearly; a held mass moves on a straight line).
+
+    A held mass's motion has no error to control, so the steps grow long while every
+    mass is stuck; a force that depends on time itself (a forcing) can pass the limit
+    and come back between the stages of one step, and the mass would stay stuck through
+    it (a forced Coulomb mass broke away 4 s late, its positions then 1 m off). The
+    solver rejects such a step; the shorter one lands its stages in the excursion.
+    """
+    system = args.system
+    held0 = (y0["stuck"] > 0.5) & can_hold(system, forces_of(system, t0, y0["q"]))
+    held1 = (y1["stuck"] > 0.5) & can_hold(system, forces_of(system, t1, y1["q"]))
+    held = held0 & held1
+    hidden = jnp.zeros_like(held)
+    for theta in _INTERIOR:
+        q = y0["q"] + theta * (y1["q"] - y0["q"])
+        hidden = hidden | (held & ~can_hold(system, forces_of(system, t0 + theta * (t1 - t0), q)))
+    return jnp.any(hidden)
 
 
 def project_initial(args: Args, t0, y0: dict) -> dict:

@@ -20,7 +20,7 @@ import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float, PyTree
 
 from ._controller import window_controller
-from ._field import Args, project, project_initial, vector_field
+from ._field import Args, hidden_breakaway, project, project_initial, vector_field
 from ._rk import invalidate_fsal, positions_velocities_step, reset_fsal, straight_line_capable
 from ._tracing import traced_once
 
@@ -172,6 +172,9 @@ def _projected_step(projected: ProjectedSolver, terms, t0, t1, y0, args, solver_
         lambda e: jnp.where(finite, e, jnp.where(give_up, 0, jnp.inf).astype(e.dtype)), y_error
     )
     y1 = project(args, t1, y0, y1_raw)
+    if args.system.explicit_time_dependence():  # decided before tracing
+        hidden = hidden_breakaway(args, t0, t1, y0, y1) & ~give_up
+        y_error = jtu.tree_map(lambda e: jnp.where(hidden, jnp.inf, e).astype(e.dtype), y_error)
     changed = jnp.any(y1["q"] != y1_raw["q"]) | jnp.any(y1["stuck"] != y1_raw["stuck"])
     inner_state = reset_fsal(inner_state, changed)
     acc = projected.monitor.update(acc, t0, t1, y0, y1_raw, y1, args)
