@@ -131,22 +131,31 @@ def test_chain_lyapunov_separates_chaos_from_periodic_motion():
 
 @pytest.mark.slow
 def test_chain_lyapunov_against_the_exact_flow():
-    """Benettin's method on the exact event-driven flow (renormalised every 10 s) and the
-    library's exponent, both over 1000 s after the transient, within 20 %."""
+    """Benettin's method on the exact event-driven flow and the library's exponent, both
+    over 1000 s after the transient. The exact estimate itself depends on its
+    renormalisation period here (0.052 s-1 every 10 s, 0.030 every 1 s; over 3000 s
+    0.042 and 0.033), the library's on its separation (0.054 at 1e-8, 0.038 at 1e-7,
+    0.069 at the default 1e-6; over 3000 s 0.056 and 0.055 at 1e-8 and 1e-6): finite-time
+    exponents of this chain are not settled after 1000 s. The library's must lie within
+    the exact ones' range widened by 50 % (it was within 20 % of the 10 s estimate at
+    1e-8, by chance)."""
     system = models.with_parameters(_chain(3), {"v0": 0.2})
     exact, y0 = T.exact_system(system)
-    y = np.asarray(T.solve_exact(exact, y0, 60.0).y_final)
-    d0, u, total, seg = 1e-9, np.ones(6) / np.sqrt(6), 0.0, 10.0
-    for _ in range(100):
-        a = T.solve_exact(exact, y, seg).y_final
-        diff = T.solve_exact(exact, y + d0 * u, seg).y_final - a
-        d = np.linalg.norm(diff)
-        total, u, y = total + np.log(d / d0), diff / d, a
-    expected = total / 1000.0
+    start = np.asarray(T.solve_exact(exact, y0, 60.0).y_final)
+    estimates = []
+    for seg in (10.0, 1.0):
+        d0, u, total, y = 1e-9, np.ones(6) / np.sqrt(6), 0.0, start
+        for _ in range(round(1000.0 / seg)):
+            a = T.solve_exact(exact, y, seg).y_final
+            diff = T.solve_exact(exact, y + d0 * u, seg).y_final - a
+            d = np.linalg.norm(diff)
+            total, u, y = total + np.log(d / d0), diff / d, a
+        estimates.append(total / 1000.0)
     ds = ss.classify_grid(
         _chain(3), v0=np.array([0.2]), indicators=(ss.LyapunovExponent(time=1060.0),)
     )
-    np.testing.assert_allclose(float(ds.lyapunov.squeeze()), expected, rtol=0.2)
+    lam = float(ds.lyapunov.squeeze())
+    assert 0.5 * min(estimates) < lam < 1.5 * max(estimates), (lam, estimates)
 
 
 def test_other_laws_and_forcing_run_everywhere(tmp_path):
