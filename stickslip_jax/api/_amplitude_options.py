@@ -9,7 +9,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ..numerics import positive_number
+from ..numerics import check_resolvable, positive_number
 
 __all__ = [
     "DEFAULT_DT_SAMPLE",
@@ -126,10 +126,7 @@ def make_config(
         raise ValueError(f"`smoothing` must lie in (0, 1) [m/s], got {smoothing!r}.")
     rtol = positive_number("rtol", default_tolerance(smoothing) if rtol is None else rtol)
     atol = positive_number("atol", default_tolerance(smoothing) if atol is None else atol)
-    if rtol < np.finfo(np.float64).eps:
-        raise ValueError(
-            f"`rtol` = {rtol!r} is below the resolution of float64 (2.22e-16): no step can meet it."
-        )
+    check_resolvable("rtol", rtol, np.float64)
     if not (isinstance(max_steps, int | np.integer) and not isinstance(max_steps, bool)):
         raise ValueError(f"`max_steps` must be a positive integer, got {max_steps!r}.")
     if max_steps <= 0:

@@ -50,7 +50,15 @@ from ._dataset import build_dataset, variable_from_json
 from ._store import StoreError, config_refusal
 from ._zarr_chunks import damage_error, done_marker, missing_files, unreadable, variable_encoding
 
-__all__ = ["GROUP", "ZARR_FORMAT", "ZarrStore", "block_shape", "is_zarr_path", "require_zarr"]
+__all__ = [
+    "GROUP",
+    "ZARR_FORMAT",
+    "ZarrStore",
+    "block_shape",
+    "is_new_store",
+    "is_zarr_path",
+    "require_zarr",
+]
 
 #: Name of the Zarr store layout (part of the configuration); version 2: integer fill
 #: value -1 (was 0), a checksum in every chunk file, all chunk files written.
@@ -64,6 +72,13 @@ def is_zarr_path(store) -> bool:
     """Whether ``store`` names a Zarr store (a path ending in ``.zarr``, any case)."""
     ok = isinstance(store, str | os.PathLike)
     return ok and str(os.fspath(store)).rstrip("/").lower().endswith(".zarr")
+
+
+def is_new_store(path) -> bool:
+    """Whether ``path`` is no store yet: absent, or an empty directory made beforehand
+    (by hand, by a job script), which a new store's template is renamed over, as the
+    netCDF folder store takes one."""
+    return not os.path.exists(path) or (os.path.isdir(path) and not os.listdir(path))
 
 
 def require_zarr():
@@ -135,10 +150,7 @@ class ZarrStore:
         path = self.path
         if path.exists() and not path.is_dir():
             raise StoreError(f"store path {str(path)!r} exists and is not a directory.")
-        # An empty directory made beforehand (by hand, by a job script) is taken as the
-        # netCDF folder takes one: the template is renamed over it.
-        empty = path.is_dir() and not any(path.iterdir())
-        if not path.exists() or (empty and writable and outputs is not None):
+        if not path.exists() or (is_new_store(path) and writable and outputs is not None):
             if not writable or outputs is None:
                 raise StoreError(f"no store at {str(path)!r}.")
             self._create(outputs)

@@ -38,7 +38,7 @@ from ..sweep import (
     status_counts as _status_counts,
 )
 from ._store import StoreIncompleteError
-from ._zarr import ZarrStore
+from ._zarr import ZarrStore, is_new_store
 
 __all__ = ["output_shapes", "run_with_zarr"]
 
@@ -171,8 +171,8 @@ def run_with_zarr(
 
     names = list(grid.points)
     outputs = None
-    if not os.path.exists(store) or (os.path.isdir(store) and not os.listdir(store)):
-        outputs = output_shapes(sweep, names)  # a new store (or an empty directory)
+    if is_new_store(store):
+        outputs = output_shapes(sweep, names)
     st = ZarrStore(store, config, outputs=outputs)
     sleep = float(os.environ.get(TEST_SLEEP_ENV, "0") or 0)
     present = st.present()

@@ -27,6 +27,7 @@ from ._options import (
     Regularisation as Regularisation,
     ResolvedNumerics as ResolvedNumerics,
     ResolvedProtocol as ResolvedProtocol,
+    check_resolvable as check_resolvable,
     is_real_number as is_real_number,
     positive_number as positive_number,
     protocol_config as protocol_config,

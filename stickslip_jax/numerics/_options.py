@@ -31,6 +31,7 @@ __all__ = [
     "Regularisation",
     "ResolvedNumerics",
     "ResolvedProtocol",
+    "check_resolvable",
     "is_real_number",
     "positive_number",
     "resolve_dtype",
@@ -66,6 +67,18 @@ def positive_number(name: str, value) -> float:
     if not (math.isfinite(value) and value > 0):
         raise ValueError(f"`{name}` must be positive and finite, got {value!r}.")
     return value
+
+
+def check_resolvable(name: str, value: float, dtype) -> None:
+    """A ``ValueError`` if the relative tolerance ``value`` lies below ``dtype``'s ``eps``:
+    no step can meet it, and every solve would spend its whole step budget."""
+    eps = float(np.finfo(dtype).eps)
+    if value < eps:
+        raise ValueError(
+            f"`{name}` = {value!r} is below the resolution of {np.dtype(dtype).name} "
+            f"({eps:.3g}): no step can meet it, and every solve would fail with "
+            "max_steps_reached."
+        )
 
 
 def _fraction(name: str, value) -> float:
@@ -271,12 +284,8 @@ class Numerics(eqx.Module):
         self.regularisation = regularisation
         self.escape_radius = positive_number("escape_radius", escape_radius)
         self.dtype = resolve_dtype(dtype).name
-        eps = float(np.finfo(self.dtype).eps)
-        if self.rtol is not None and self.rtol < eps:
-            raise ValueError(
-                f"`rtol` = {self.rtol!r} is below the resolution of {self.dtype} ({eps:.3g}): "
-                "no step can meet it, and every point would fail with max_steps_reached."
-            )
+        if self.rtol is not None:
+            check_resolvable("rtol", self.rtol, self.dtype)
 
     def resolved_values(self) -> tuple[float, float, float]:
         """``(rtol, atol, band)`` with the dtype's defaults filled in."""
