@@ -282,10 +282,15 @@ def test_option_objects_and_keywords():
 
 
 def test_single_indicator_name():
-    ds = ss.classify_grid(
-        v0=np.array([2.5]), indicators="orbit", t_end=30.0, t_transient=15.0, chunk_size=1
-    )
-    assert "orbit_divergence" in ds and "divergence" not in ds
+    # A name is one indicator, not a sequence of letters: the default's own name through
+    # classify_grid (the program of test_scalar_point_and_default_order), another one
+    # resolved (its Dataset: test_chaos.py's orbit tests).
+    from stickslip_jax.indicators import resolve_indicators
+
+    ds = ss.classify_grid(v0=2.5, T01=30.0, T02=np.array([19.62]), indicators="twin")
+    assert ds.attrs["indicators"] == "twin" and "divergence" in ds
+    (orbit,) = resolve_indicators("orbit", t_transient=15.0, t_end=30.0, dtype=np.dtype("float64"))
+    assert isinstance(orbit, ss.OrbitTest)
     with pytest.raises(ValueError, match="unknown indicator 'lyapunovs'"):
         ss.classify_grid(v0=2.5, indicators="lyapunovs")
     with pytest.raises(TypeError, match="indicators"):

@@ -205,15 +205,6 @@ def _chunked(indicators, chunk_size):
     )
 
 
-def test_the_zero_one_test_is_independent_of_the_chunk_size():
-    # Bit for bit (its FFT and sums rounded differently with the chunk's width, by up
-    # to 2e-15, on this chain).
-    indicators = ("twin", ss.ZeroOneTest(samples=100))
-    one, three = _chunked(indicators, 1), _chunked(indicators, 3)
-    for name in ("zero_one", "zero_one_status", "divergence"):
-        np.testing.assert_array_equal(one[name].values, three[name].values, err_msg=name)
-
-
 @pytest.mark.slow
 def test_every_indicator_is_independent_of_the_chunk_size():
     indicators = ("twin", ss.ZeroOneTest(samples=100), "maxima", "orbit", "lyapunov")

@@ -145,6 +145,28 @@ def test_zero_one_validates_ncut():
         ss.zero_one_test(jnp.zeros(100), CS, ncut=100)
 
 
+def test_zero_one_of_a_series_is_independent_of_its_batch():
+    """The indicator's K of one point's series is the same, bit for bit, in a batch of 1
+    or of any width (a sweep's chunk): under a plain ``vmap`` the FFT and the sums
+    round differently with the width (by up to 1e-15 on these series). The whole
+    indicator through ``classify_grid`` in chunks of 1 and 3:
+    ``test_batch.py::test_every_indicator_is_independent_of_the_chunk_size`` (slow)."""
+    from stickslip_jax.indicators._zero_one import (
+        _point_by_point,
+        _zero_one_per_oscillator,
+        zero_one_frequencies,
+    )
+
+    cs = zero_one_frequencies(100, 0, jnp.float64)
+    batched = jax.jit(jax.vmap(_point_by_point(_zero_one_per_oscillator), in_axes=(0, None)))
+    # Random walks of 3 oscillators: K near 1, its sums far from round numbers.
+    series = jnp.asarray(np.random.default_rng(0).standard_normal((8, 60, 3)).cumsum(axis=1))
+    alone = np.stack([np.asarray(batched(series[i : i + 1], cs))[0] for i in range(8)])
+    for width in (3, 8):
+        together = np.asarray(batched(series[:width], cs))
+        np.testing.assert_array_equal(together, alone[:width], err_msg=str(width))
+
+
 # --------------------------------------------------------------------------------------
 # Phase-aligned divergence on synthetic signals
 # --------------------------------------------------------------------------------------

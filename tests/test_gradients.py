@@ -297,10 +297,12 @@ def test_sensitivity_map_flags_chaos():
 
 
 def test_sensitivity_map_default_classification():
-    """Without ``classification`` the map runs classify_grid on the same grid."""
+    """Without ``classification`` the map runs classify_grid on the same grid (the map's
+    program is the one of test_sensitivity_map_flags_chaos)."""
     v0 = np.array([CHAOTIC[0], REGULAR["fig9"][0]])
-    ds = ss.sensitivity_map(v0=v0, T01=30.0, T02=19.62)
+    ds = ss.sensitivity_map(v0=v0, T01=30.0, T02=19.62, wrt=("v0", "T01"))
     assert np.isnan(ds.d_amplitude_d_v0.values[0]).all()
+    assert np.isfinite(ds.d_amplitude_d_T01.values[1]).all()
     np.testing.assert_array_equal(ds.chaotic.values, [[1, 1], [0, 0]])
 
 
@@ -346,23 +348,6 @@ def test_invalid_vector_parameter():
         ss.sensitivity_map(v0=np.array([1.0]), wrt=("x1",))
     with pytest.raises(ValueError, match="wrt"):
         ss.sensitivity_map(v0=np.array([1.0]), wrt=3)
-
-
-def test_amplitudes_trace_once_across_values(monkeypatch):
-    """``amplitudes`` called eagerly (as under a plain ``jax.grad``) is one compiled
-    program: other parameter values, by argument or in the system, trace nothing new."""
-    import stickslip_jax.api._amplitudes as module
-    from stickslip_jax import models
-
-    counted = eqx.debug.assert_max_traces(module.amplitudes_and_status, max_traces=1)
-    monkeypatch.setattr(module, "amplitudes_and_status", counted)
-    short = {"t_end": 3.0, "t_transient": 1.0, "y0": (0.0, 0.25)}
-    with jax.enable_x64(True):
-        for m, v0 in ((1.25, 0.3), (1.75, 0.4)):
-            system = models.SingleMassBelt(m=m, friction=models.Coulomb(static=1.0, kinetic=0.4))
-            value = ss.amplitudes(v0, system=system, **short)
-            grad = jax.grad(lambda v, s=system: ss.amplitudes(v, system=s, **short)[0])(v0)
-            assert np.isfinite(float(value[0])) and np.isfinite(float(grad))
 
 
 def test_amplitudes_trace_once_across_protocols_and_tolerances(monkeypatch):

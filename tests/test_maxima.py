@@ -292,10 +292,11 @@ def test_spring_block_chain_against_the_exact_solution():
             assert (ours.period_order > 0).all()
 
 
-def test_store_resume_batch_size_point_order_and_overflow(tmp_path):
-    """Through a store (one chunk deleted and recomputed), in another chunk size and in
-    reversed point order the maxima are the same, bit for bit; a buffer smaller than the
-    number of maxima keeps the latest ones and counts the others (never silently)."""
+def test_store_resume_point_order_and_overflow(tmp_path):
+    """Through a store (one chunk deleted and recomputed) and in reversed point order the
+    maxima are the same, bit for bit; a buffer smaller than the number of maxima keeps
+    the latest ones and counts the others (never silently). In another chunk size:
+    ``test_batch.py::test_every_indicator_is_independent_of_the_chunk_size`` (slow)."""
     small = MaximaIndicator(max_maxima=6, max_order=2)
     kw = {"T01": [10.0, 30.0], "T02": 19.62, "t_end": 30.0, "t_transient": 10.0}
     kw["indicators"] = ("twin", small)
@@ -311,9 +312,8 @@ def test_store_resume_batch_size_point_order_and_overflow(tmp_path):
     (path / "chunk-000001.nc").unlink()
     resumed = ss.classify_grid(v0=v0, chunk_size=2, store=path, **kw)
     combined = ss.combine_store(path)
-    other = ss.classify_grid(v0=v0, chunk_size=8, **kw)
     backwards = ss.classify_grid(v0=v0[::-1], chunk_size=2, **kw).sortby("v0")
-    for ds in (resumed, combined, other, backwards):
+    for ds in (resumed, combined, backwards):
         for name in ("maxima", "maxima_time", "n_maxima", "maxima_overflow", "periodicity"):
             assert ds[name].dims == ref[name].dims, name
             np.testing.assert_array_equal(ds[name].values, ref[name].values, err_msg=name)

@@ -69,6 +69,21 @@ def test_every_status_flag():
     assert int(status_of(diffrax.RESULTS.successful, q.at[0].set(jnp.inf))) == 2
 
 
+def test_simulate_marks_the_samples_after_a_failure_as_nan():
+    """A point whose forces become NaN at 5 s: its samples before are those of the
+    healthy point beside it, after it NaN (diffrax's fill value is inf), not stuck."""
+    system = models.SingleMassBelt(forces=_Poison())
+    traj = ss.simulate(system, v0=0.5, t_bad=np.array([5.0, 500.0]), t_end=10.0, dt_save=0.5)
+    np.testing.assert_array_equal(traj.status.values, [2, 0])
+    before, after = traj.time.values < 5.0, traj.time.values > 5.5
+    for name in ("position", "velocity"):
+        bad, good = traj[name].values[0, 0], traj[name].values[1, 0]
+        assert np.isfinite(good).all(), name
+        np.testing.assert_array_equal(bad[before], good[before], err_msg=name)
+        assert np.isnan(bad[after]).all(), (name, bad[after])
+    assert (traj.stuck.values[0, 0][after] == 0).all()
+
+
 def test_memory_budget_sets_the_chunk_size():
     kw = {"v0": np.linspace(1.0, 3.0, 7), "T01": 30.0, "T02": 19.62, "t_end": 20.0}
     # (That the chunk size changes no result is test_batch.py's.)

@@ -179,23 +179,33 @@ def test_other_laws_and_forcing_run_everywhere(tmp_path):
     np.testing.assert_allclose(tr.position.values[0], ref.sample(tr.time.values)[:, 0], atol=1e-4)
 
 
-def test_gradients_of_the_coulomb_cycle_are_analytic():
+def test_gradients_of_the_coulomb_cycle_are_analytic(monkeypatch):
     """``jax.grad`` of the amplitude of the Coulomb oscillator (static 1 > kinetic 0.4):
-    ``A = sqrt(((F_s - F_k) / k)^2 + m v0^2 / k)`` on the stick-slip cycle."""
+    ``A = sqrt(((F_s - F_k) / k)^2 + m v0^2 / k)`` on the stick-slip cycle, at two
+    masses and belt speeds. ``amplitudes`` called eagerly (as under a plain
+    ``jax.grad``) is one compiled program: another value, by argument or in the system,
+    traces nothing new."""
+    import equinox as eqx
     import jax
 
-    m, k, fs, fk, v0 = 1.5, 2.0, 1.0, 0.4, 0.3
-    system = models.SingleMassBelt(m=m, k=k, friction=models.Coulomb(static=fs, kinetic=fk))
-    radius = np.sqrt(((fs - fk) / k) ** 2 + m * v0**2 / k)
-    start = {"y0": (0.0, v0), "t_end": 30.0, "t_transient": 15.0}  # on the cycle at once
-    with jax.enable_x64(True):
-        grads = jax.grad(
-            lambda v, kin: ss.amplitudes(v, system=system, kinetic=kin, **start)[0], (0, 1)
-        )(v0, fk)
-        value = ss.amplitudes(v0, system=system, **start)
-    np.testing.assert_allclose(float(value[0]), radius, rtol=1e-4)
-    np.testing.assert_allclose(float(grads[0]), m * v0 / k / radius, rtol=1e-3)
-    np.testing.assert_allclose(float(grads[1]), -(fs - fk) / k**2 / radius, rtol=1e-3)
+    import stickslip_jax.api._amplitudes as module
+
+    counted = eqx.debug.assert_max_traces(module.amplitudes_and_status, max_traces=1)
+    monkeypatch.setattr(module, "amplitudes_and_status", counted)
+    k, fs, fk = 2.0, 1.0, 0.4
+    for m, v0 in ((1.5, 0.3), (1.25, 0.4)):
+        system = models.SingleMassBelt(m=m, k=k, friction=models.Coulomb(static=fs, kinetic=fk))
+        radius = np.sqrt(((fs - fk) / k) ** 2 + m * v0**2 / k)
+        start = {"y0": (0.0, v0), "t_end": 30.0, "t_transient": 15.0}  # on the cycle at once
+        with jax.enable_x64(True):
+            grads = jax.grad(
+                lambda v, kin, s=system, y=start: ss.amplitudes(v, system=s, kinetic=kin, **y)[0],
+                (0, 1),
+            )(v0, fk)
+            value = ss.amplitudes(v0, system=system, **start)
+        np.testing.assert_allclose(float(value[0]), radius, rtol=1e-4)
+        np.testing.assert_allclose(float(grads[0]), m * v0 / k / radius, rtol=1e-3)
+        np.testing.assert_allclose(float(grads[1]), -(fs - fk) / k**2 / radius, rtol=1e-3)
     # A traced kinetic force above the static one is refused as a concrete one is.
     with jax.enable_x64(True), pytest.raises(Exception, match="`kinetic` must not exceed"):
         jax.grad(lambda kin: ss.amplitudes(v0, system=system, kinetic=kin, **start)[0])(1.2)

@@ -44,7 +44,10 @@ class _Sampler(eqx.Module):
             max_steps=numerics.max_steps,
             ts=self.ts,
         )
+        # Samples a failed or escaped solve did not reach are NaN (diffrax fills them
+        # with inf), as a failed point's values are in ``classify_grid``.
         q = out.ys["q"][:, 0, :]
+        q = jnp.where(jnp.isfinite(q), q, jnp.nan)
         # Stuck: flagged and held (a flagged mass whose force exceeds F_s is breaking
         # away). The flag is interpolated like the state: inside a step that ends with a
         # stick entry (flag 0 -> 1) the mass is still slipping, so only a flag of 1 at
@@ -127,7 +130,8 @@ def simulate(
     **Returns** a Dataset with dimensions ``(swept..., oscillator, time)``:
     ``position`` x_i [m], ``velocity`` x_i' [m/s], ``stuck`` (0/1: the mass is stuck
     to the belt and its applied force is held, ``|F_i| <= F_s,i``), and per point
-    ``status`` and ``n_steps``.
+    ``status`` and ``n_steps``. Where a point's solve failed or escaped (``status`` not
+    0), its position and velocity after the solver stopped are NaN and ``stuck`` is 0.
 
     Example:
 
