@@ -79,6 +79,7 @@ from __future__ import annotations
 
 import numbers
 import os
+import re
 import warnings
 from pathlib import Path
 
@@ -96,6 +97,7 @@ __all__ = [
     "available_cores",
     "compiler_options",
     "compiler_options_for",
+    "compute_settings",
     "configure",
     "keep_memory_maps",
     "loop_kernel_flag",
@@ -297,10 +299,39 @@ def keep_memory_maps(share: float = MAP_SHARE) -> bool:
     return True
 
 
+#: ``XLA_FLAGS`` once the package was imported: what JAX's backend starts (or started)
+#: with, for :func:`compute_settings`.
+_xla_flags = ""
+
+#: XLA's own ``xla_cpu_small_while_loop_byte_threshold``.
+_XLA_LOOP_BYTES = 1024
+
+
+def compute_settings(devices) -> dict[str, object]:
+    """What, besides the versions of the packages, decides the last bits of a sweep's
+    results on ``devices`` (a store records it): the backend (``"cpu"``, ``"gpu"``, ...)
+    and, on CPU devices, XLA's loop-kernel threshold in bytes
+    (``xla_cpu_small_while_loop_byte_threshold``: :data:`LOOP_KERNEL_BYTES` as the
+    package sets it, 1024 as XLA's default) and preferred vector width (``"default"``:
+    XLA's own choice), both as this process compiles with them."""
+    platforms = sorted({d.platform for d in devices})
+    settings: dict[str, object] = {"backend": ",".join(platforms)}
+    if platforms == ["cpu"]:
+        loop = re.search(rf"{_LOOP_OPTION}=(\d+)", _xla_flags)
+        width = re.search(rf"--{_VECTOR_FLAG}=(\d+)", _xla_flags)
+        settings["xla_cpu_loop_kernel_bytes"] = int(loop[1]) if loop else _XLA_LOOP_BYTES
+        settings["xla_cpu_vector_width"] = (
+            width[1] if width else COMPILER_OPTIONS.get(_VECTOR_FLAG, "default")
+        )
+    return settings
+
+
 def configure() -> None:
     """The setup at import: CPU devices, the loop kernels, the compilation cache (see
     the module docstring); one warning for what JAX, started before, kept from it."""
+    global _xla_flags
     missed = [m for m in (configure_cpu_devices(), configure_loop_kernels()) if m]
+    _xla_flags = os.environ.get("XLA_FLAGS", "")
     configure_compilation_cache()
     if missed:
         warnings.warn(

@@ -601,3 +601,69 @@ def test_progress_counts_parallel_compilations_once():
         assert 25.0 < bar.rate < 1000.0  # 10 points in about 0.1 s
     finally:
         bar.finish("done")  # an open bar would shift the next test's bars
+
+
+@pytest.mark.parametrize("kind", ["folder", "zarr"])
+def test_a_store_records_how_it_was_computed(tmp_path, monkeypatch, kind):
+    """A store records the backend and XLA settings its results were computed with
+    (``compute``); a call computing otherwise (here: XLA's own loop threshold, as in a
+    process that started JAX before the package) is refused by name, not mixed in. A
+    store written before they were recorded (no ``compute`` section) still resumes."""
+    import stickslip_jax.io._resume as resume_module
+    from stickslip_jax._setup import compute_settings
+
+    if kind == "zarr":
+        pytest.importorskip("zarr")
+    name, old = ("s.zarr", "old.zarr") if kind == "zarr" else ("s", "old")
+    here = compute_settings(jax.local_devices())
+    assert here["backend"] == "cpu" and set(here) == {
+        "backend",
+        "xla_cpu_loop_kernel_bytes",
+        "xla_cpu_vector_width",
+    }
+    kw = {**KW, "v0": [1.0, 2.5]}
+    reference = ss.classify_grid(**kw)
+    with pytest.raises(ss.StoreIncompleteError):  # half of it
+        ss.classify_grid(**kw, store=tmp_path / name, process_index=0, process_count=2, wait=0)
+    recorded = ss.store_status(tmp_path / name).config["compute"]
+    assert recorded == here
+    other = {**here, "xla_cpu_loop_kernel_bytes": 3 * here["xla_cpu_loop_kernel_bytes"]}
+    monkeypatch.setattr(resume_module, "compute_settings", lambda devices: other)
+    with pytest.raises(ss.StoreError, match=r"compute\.xla_cpu_loop_kernel_bytes: \d+ -> \d+"):
+        ss.classify_grid(**kw, store=tmp_path / name)
+    # Written as before (nothing recorded), resumed as now.
+    monkeypatch.setattr(resume_module, "compute_settings", lambda devices: {})
+    with pytest.raises(ss.StoreIncompleteError):
+        ss.classify_grid(**kw, store=tmp_path / old, process_index=0, process_count=2, wait=0)
+    assert "compute" not in ss.store_status(tmp_path / old).config
+    monkeypatch.undo()
+    same(ss.classify_grid(**kw, store=tmp_path / old), reference)
+    assert "compute" not in ss.store_status(tmp_path / old).config
+
+
+def test_a_clusters_workers_compute_as_the_store_records():
+    """With a Dask client the store records its workers' settings (they must agree), and
+    each task checks its worker against the store's (a fake client: its ``run`` is
+    ``dask.distributed.Client.run``'s ``{worker: result}``)."""
+    from stickslip_jax._setup import compute_settings
+    from stickslip_jax.io._zarr_run import check_compute_settings, workers_compute_settings
+
+    here = compute_settings(jax.local_devices())
+
+    class Client:
+        def __init__(self, *results):
+            self.results = results
+
+        def run(self, fn):
+            return {f"tcp://w{i}": r for i, r in enumerate(self.results)} if self.results else {}
+
+    assert workers_compute_settings(Client(here, here)) == here
+    assert workers_compute_settings(Client()) == here  # no workers yet: this process's
+    gpu = {"backend": "gpu"}
+    assert workers_compute_settings(Client(gpu)) == gpu
+    with pytest.raises(ValueError, match="different settings"):
+        workers_compute_settings(Client(here, gpu))
+    check_compute_settings({"compute": here}, "s.zarr")
+    check_compute_settings({}, "s.zarr")  # a store written before: nothing to check
+    with pytest.raises(ss.StoreError, match="this worker computes with"):
+        check_compute_settings({"compute": gpu}, "s.zarr")

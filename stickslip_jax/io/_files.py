@@ -25,7 +25,9 @@ import numpy as np
 import xarray as xr
 
 __all__ = [
+    "LATER_SECTIONS",
     "TMP_RE",
+    "as_recorded",
     "atomic_write",
     "config_differences",
     "create_tmp",
@@ -51,6 +53,17 @@ def _json_default(obj):
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     raise TypeError(f"not JSON serialisable: {obj!r}")
+
+
+#: Sections of a store's configuration that stores written by earlier versions of the
+#: package lack (``compute``: the backend and XLA settings, since 2026-12-25).
+LATER_SECTIONS: tuple[str, ...] = ("compute",)
+
+
+def as_recorded(stored: Mapping, config: Mapping) -> dict:
+    """``config`` without the :data:`LATER_SECTIONS` that the ``stored`` configuration
+    lacks, so that a store written before they were recorded still resumes."""
+    return {k: v for k, v in config.items() if k in stored or k not in LATER_SECTIONS}
 
 
 def fingerprint(config: Mapping) -> str:

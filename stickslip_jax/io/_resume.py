@@ -25,6 +25,7 @@ from collections.abc import Mapping
 import jax
 import numpy as np
 
+from .._setup import compute_settings
 from ..numerics import is_real_number
 from ..sweep import (
     Grid,
@@ -32,6 +33,7 @@ from ..sweep import (
     Progress,
     Sweep,
     compute_group,
+    default_devices,
     format_counts,
     groups,
     status_counts,
@@ -39,7 +41,7 @@ from ..sweep import (
 from . import _files
 from ._store import ChunkStore, StoreError, StoreIncompleteError
 from ._zarr import is_zarr_path
-from ._zarr_run import run_with_zarr
+from ._zarr_run import run_with_zarr, workers_compute_settings
 
 __all__ = ["TEST_SLEEP_ENV", "run_with_store", "store_config"]
 
@@ -162,12 +164,26 @@ def run_with_store(
     if wait is not None and not (is_real_number(wait) and wait >= 0):
         raise ValueError(f"`wait` must be a non-negative number of seconds or None, got {wait!r}.")
     index, count = _process_split(process_index, process_count)
-    if is_zarr_path(store):
-        if client is not None and count > 1:
-            raise ValueError(
-                "`client` runs a sweep on a Dask cluster; leave `process_index` and "
-                "`process_count` out (they split a sweep between processes without Dask)."
-            )
+    zarr = is_zarr_path(store)
+    if zarr and client is not None and count > 1:
+        raise ValueError(
+            "`client` runs a sweep on a Dask cluster; leave `process_index` and "
+            "`process_count` out (they split a sweep between processes without Dask)."
+        )
+    if not zarr and client is not None:
+        raise ValueError(
+            "`client` needs a Zarr store that every worker writes into: give "
+            f"store='....zarr' (got {str(store)!r})."
+        )
+    # How this process (or, with ``client``, the cluster's workers) computes: a store
+    # resumed under another backend or XLA setting would mix results rounded two ways.
+    if client is None:
+        compute = compute_settings(sweep.devices or default_devices())
+    else:
+        compute = workers_compute_settings(client)
+    if compute:  # (nothing to record: none, as a store written before recorded)
+        config = {**config, "compute": compute}
+    if zarr:
         return run_with_zarr(
             sweep,
             grid,
@@ -178,11 +194,6 @@ def run_with_store(
             process_count=count,
             wait=wait,
             client=client,
-        )
-    if client is not None:
-        raise ValueError(
-            "`client` needs a Zarr store that every worker writes into: give "
-            f"store='....zarr' (got {str(store)!r})."
         )
     st = ChunkStore(store, config)
     n_points, n_chunks = st.n_points, st.n_chunks

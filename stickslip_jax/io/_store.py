@@ -16,9 +16,12 @@ resumable or refused with a clear message.
 
 **Configuration.** The manifest holds everything the results depend on: the system
 (class, structure, fixed data), the grid axes and fixed parameters, the protocol, the
-numerics, the indicators, the chunk layout and the versions of stickslip_jax, JAX and
-diffrax, and what the Dataset is built from. A call whose configuration differs is
-refused with a :class:`StoreError` naming what differs; nothing is overwritten. Every
+numerics, the indicators, the chunk layout, the versions of stickslip_jax, JAX and
+diffrax, how the results were computed (``compute``: the backend and, on CPUs, XLA's
+loop-kernel threshold and vector width; ``_setup.compute_settings``; a store written
+before it was recorded resumes without it), and what the Dataset is built from. A call
+whose configuration differs is refused with a :class:`StoreError` naming what differs;
+nothing is overwritten. Every
 chunk file carries the fingerprint (SHA-256 of the configuration) and its chunk index,
 start, stop and parameter values, and is checked against them when it is read.
 
@@ -209,6 +212,8 @@ class ChunkStore:
     def _check_manifest(self) -> None:
         content = self.read_manifest(self.path)
         stored = content["config"]
+        self.config = _files.as_recorded(stored, self.config)
+        self.fingerprint = _files.fingerprint(self.config)
         if stored != self.config:
             raise config_refusal(self.path, stored, self.config)
         if content.get("fingerprint") != self.fingerprint:

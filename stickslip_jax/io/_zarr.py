@@ -155,6 +155,8 @@ class ZarrStore:
                 raise StoreError(f"no store at {str(path)!r}.")
             self._create(outputs)
         stored = self.read_config(path, writing=writable)
+        self.config = _files.as_recorded(stored, self.config)
+        self.fingerprint = _files.fingerprint(self.config)
         if stored != self.config:
             raise config_refusal(path, stored, self.config)
         group = self._group("r+" if writable else "r")

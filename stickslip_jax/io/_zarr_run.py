@@ -26,6 +26,7 @@ import equinox as eqx
 import jax
 import numpy as np
 
+from .._setup import compute_settings
 from ..sweep import (
     Grid,
     Progress,
@@ -33,14 +34,16 @@ from ..sweep import (
     Sweep,
     TwoPassBatch,
     compute_group,
+    default_devices,
     format_counts,
     groups,
     status_counts as _status_counts,
 )
-from ._store import StoreIncompleteError
+from . import _files
+from ._store import StoreError, StoreIncompleteError
 from ._zarr import ZarrStore, is_new_store
 
-__all__ = ["output_shapes", "run_with_zarr"]
+__all__ = ["check_compute_settings", "output_shapes", "run_with_zarr", "workers_compute_settings"]
 
 logger = logging.getLogger("stickslip_jax")
 
@@ -85,6 +88,38 @@ def _sub_points(store: ZarrStore, points: Mapping[str, np.ndarray], blocks) -> d
     return {k: np.asarray(v)[index] for k, v in points.items()}
 
 
+def _here_compute_settings() -> dict:
+    return _files.json_normal(compute_settings(default_devices()))
+
+
+def workers_compute_settings(client) -> dict:
+    """:func:`~stickslip_jax._setup.compute_settings` of the workers of ``client`` (a
+    ``dask.distributed.Client``); this process's own while the cluster has no workers
+    (each task checks its worker, :func:`check_compute_settings`). A ``ValueError``
+    when the workers differ: one store holds results computed one way."""
+    found = client.run(_here_compute_settings)
+    kinds = {_files.fingerprint(v): v for v in found.values()}
+    if len(kinds) > 1:
+        raise ValueError(
+            f"the cluster's workers compute with different settings ({found}): one store "
+            "holds results computed one way; give them the same backend and XLA settings "
+            "(STICKSLIP_JAX_LOOP_KERNELS, STICKSLIP_JAX_VECTOR_WIDTH)."
+        )
+    return next(iter(kinds.values())) if kinds else _here_compute_settings()
+
+
+def check_compute_settings(config: Mapping, path) -> None:
+    """A :class:`StoreError` unless this process computes as the store's ``config``
+    records (its ``compute`` section; none recorded: nothing to check)."""
+    recorded = config.get("compute")
+    here = _here_compute_settings()
+    if recorded is not None and recorded != here:
+        raise StoreError(
+            f"store {str(path)!r} holds results computed with {recorded}, but this worker "
+            f"computes with {here}; give the workers the store's settings."
+        )
+
+
 #: The sweeps unpickled in this (worker) process, by the SHA-256 of their pickle: the
 #: tasks of one sweep share one Sweep, so its functions are compiled once per worker.
 _SWEEPS: dict[str, Sweep] = {}
@@ -101,6 +136,7 @@ def _task(path: str, config: dict, blob: bytes, x64: bool, blocks, points, sleep
             _SWEEPS.clear()
             _SWEEPS[key] = cloudpickle.loads(blob)
         sweep = _SWEEPS[key]
+        check_compute_settings(config, path)
         store = ZarrStore(path, config, writable=True)
         todo = [k for k, i in enumerate(blocks) if not store.has(i)]
         if not todo:
