@@ -629,8 +629,9 @@ def test_a_store_records_how_it_was_computed(tmp_path, monkeypatch, kind):
     assert recorded == here
     other = {**here, "xla_cpu_loop_kernel_bytes": 3 * here["xla_cpu_loop_kernel_bytes"]}
     monkeypatch.setattr(resume_module, "compute_settings", lambda devices: other)
-    with pytest.raises(ss.StoreError, match=r"compute\.xla_cpu_loop_kernel_bytes: \d+ -> \d+"):
+    with pytest.raises(ss.StoreError, match=r"compute\.xla_cpu_loop_kernel_bytes: \d+ -> \d+") as e:
         ss.classify_grid(**kw, store=tmp_path / name)
+    assert "STICKSLIP_JAX_LOOP_KERNELS" in str(e.value)
     # Written as before (nothing recorded), resumed as now.
     monkeypatch.setattr(resume_module, "compute_settings", lambda devices: {})
     with pytest.raises(ss.StoreIncompleteError):

@@ -98,6 +98,11 @@ def config_refusal(path, stored: Mapping, config: Mapping) -> StoreError:
         hint = (
             f" To resume this store pass chunk_size={stored.get('layout', {}).get('chunk_size')}."
         )
+    elif any(d.startswith("compute.xla_cpu") for d in diffs):
+        hint = (
+            " To resume it compute as it was: import stickslip_jax before JAX starts, or set"
+            " STICKSLIP_JAX_LOOP_KERNELS / STICKSLIP_JAX_VECTOR_WIDTH as its writer had them."
+        )
     shown = "; ".join(diffs[:8]) + ("; ..." if len(diffs) > 8 else "")
     return StoreError(
         f"store {str(path)!r} was written by a different configuration "
