@@ -612,6 +612,8 @@ def test_a_store_records_how_it_was_computed(tmp_path, monkeypatch, kind):
     import stickslip_jax.io._resume as resume_module
     from stickslip_jax._setup import compute_settings
 
+    if jax.default_backend() != "cpu":
+        pytest.skip("the XLA settings recorded are the CPU's")
     if kind == "zarr":
         pytest.importorskip("zarr")
     name, old = ("s.zarr", "old.zarr") if kind == "zarr" else ("s", "old")
@@ -649,6 +651,8 @@ def test_a_clusters_workers_compute_as_the_store_records():
     from stickslip_jax._setup import compute_settings
     from stickslip_jax.io._zarr_run import check_compute_settings, workers_compute_settings
 
+    if jax.default_backend() != "cpu":
+        pytest.skip("compares this CPU process's settings with a GPU worker's")
     here = compute_settings(jax.local_devices())
 
     class Client:
