@@ -104,6 +104,7 @@ from jaxtyping import Array, Float
 from ..models import AbstractBeltSystem, parameter_values, with_parameters
 from ..models._parameters import is_concrete
 from ..numerics import (
+    max_step,
     refined_max,
     smooth_field,
     smooth_initial_state,
@@ -149,7 +150,9 @@ def amplitudes_and_status(
         y0=smooth_initial_state(system, y0),
         args=(system, jnp.asarray(cfg.smoothing, dtype)),
         saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=cfg.rtol, atol=cfg.atol),
+        stepsize_controller=diffrax.PIDController(
+            rtol=cfg.rtol, atol=cfg.atol, dtmax=max_step(system, dtype)
+        ),
         max_steps=cfg.max_steps,
         adjoint=adjoint,
         throw=throw,

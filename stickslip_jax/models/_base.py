@@ -30,53 +30,9 @@ import jax.tree_util as jtu
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._parameters import Parameter, ParameterInfo, is_concrete
+from ._parameters import Parameter, ParameterInfo, check_fields, is_concrete
 
 __all__ = ["AbstractBeltSystem", "AbstractForce", "AbstractFriction", "check_shapes", "per_mass"]
-
-
-def _check_fields(obj, info: Mapping[str, ParameterInfo]) -> None:
-    """Check the concrete values of ``obj``'s declared fields against their bounds."""
-    owner = type(obj).__name__
-    fields = {f.name for f in dataclasses.fields(obj)}
-    missing = [k for k in info if k not in fields]
-    if missing:
-        raise TypeError(f"{owner}.parameter_info names {missing}, which are not fields.")
-    unset = [k for k in info if k not in vars(obj)]
-    if unset:
-        raise TypeError(
-            f"{owner}: its `__init__` did not set the parameter field(s) {unset} (an "
-            "`__init__` inherited from a built-in class sets that class's fields only). "
-            "Write an `__init__` that sets every field, or subclass the abstract base "
-            "class (e.g. models.AbstractBeltSystem) instead of a built-in one."
-        )
-    for name, spec in info.items():
-        value = getattr(obj, name)
-        items = value if isinstance(value, tuple) else (value,)
-        for v in items:
-            if not is_concrete(v):
-                continue
-            try:
-                arr = np.asarray(v, dtype=np.float64)
-            except (TypeError, ValueError) as e:
-                raise ValueError(f"{owner}: `{name}` must be a real number, got {v!r}.") from e
-            if np.any(spec.violations(arr)):
-                raise ValueError(
-                    f"{owner}: `{name}` ({spec.long_name}) must be finite and lie in "
-                    f"{spec.bounds_text()} [{spec.units}], got {v!r}."
-                )
-        if spec.at_most is not None:
-            hi = getattr(obj, spec.at_most)
-            pairs = zip(items, hi if isinstance(hi, tuple) else (hi,) * len(items), strict=False)
-            for lo_v, hi_v in pairs:
-                if (
-                    is_concrete(lo_v)
-                    and is_concrete(hi_v)
-                    and np.any(np.asarray(lo_v, np.float64) > np.asarray(hi_v, np.float64))
-                ):
-                    raise ValueError(
-                        f"{owner}: `{name}` ({lo_v!r}) must not exceed `{spec.at_most}` ({hi_v!r})."
-                    )
 
 
 class AbstractFriction(eqx.Module):
@@ -121,7 +77,7 @@ class AbstractFriction(eqx.Module):
     continuous_at_breakaway: ClassVar[bool] = False
 
     def __check_init__(self):
-        _check_fields(self, self.parameter_info)
+        check_fields(self, self.parameter_info)
 
     @abc.abstractmethod
     def static_limit(self) -> Float[Array, "..."]:
@@ -146,13 +102,29 @@ class AbstractForce(eqx.Module):
     explicit_time: ClassVar[bool] = True
 
     def __check_init__(self):
-        _check_fields(self, self.parameter_info)
+        check_fields(self, self.parameter_info)
 
     @abc.abstractmethod
     def __call__(
         self, t: Float[ArrayLike, ""], x: Float[Array, " n"], v: Float[Array, " n"]
     ) -> Float[Array, " n"]:
         """The force on every mass [N]."""
+
+    def time_scale(self) -> Float[ArrayLike, ""] | None:
+        """The time [s] within which the force, varying with ``t`` itself, can rise
+        past a level and fall back: a forcing's period (``2 pi / Omega`` for
+        :class:`~stickslip_jax.models.HarmonicForcing`); ``None`` (the default) when
+        there is none or it is not known.
+
+        While a mass sticks, its motion has no error for the step control to see, so
+        the steps grow long, and a forcing can pass the static limit and come back
+        inside one step. The solvers take steps of at most ``time_scale / 8``
+        (:data:`stickslip_jax.numerics.STEPS_PER_TIME_SCALE`) and look for a break-away
+        at 7 interior times of each and between them, so a forcing with a time scale
+        is resolved; declare it for a periodic or pulsed force of your own (a
+        monotone force, a ramp, needs none).
+        """
+        return None
 
 
 def per_mass(value, n: int) -> Float[Array, " n"]:
@@ -193,7 +165,7 @@ class AbstractBeltSystem(eqx.Module):
     parameter_info: eqx.AbstractClassVar[Mapping[str, ParameterInfo]]
 
     def __check_init__(self):
-        _check_fields(self, self.parameter_info)
+        check_fields(self, self.parameter_info)
 
     # -- what a subclass defines --------------------------------------------------------
 
@@ -229,6 +201,14 @@ class AbstractBeltSystem(eqx.Module):
         unless a subclass says otherwise): then a step that ends with a mass held also
         checks its static limit inside the step (``numerics._field.hidden_breakaway``)."""
         return True
+
+    def time_scale(self) -> Float[ArrayLike, ""] | None:
+        """The shortest time scale [s] of the forces that depend on ``t`` itself (see
+        :meth:`AbstractForce.time_scale`), or ``None`` (the default: none, or not
+        known). The solvers' steps are at most ``time_scale / 8``. The built-in systems
+        give the shortest of their extra forces'; a system of your own whose
+        :meth:`applied_forces` include a periodic forcing returns its period."""
+        return None
 
     # -- derived (the same for every system) --------------------------------------------
 
@@ -349,7 +329,8 @@ def check_shapes(system: AbstractBeltSystem) -> None:
     """Check, before anything is traced, that ``system``'s methods return what the
     solvers expect: ``n`` a positive int; ``belt_velocity()`` a scalar; ``masses()``
     and ``applied_forces(t, x, x')`` arrays of shape ``(n,)``; ``friction()`` one
-    :class:`AbstractFriction` or a tuple of ``n``; ``initial_state()`` ``2 n`` numbers.
+    :class:`AbstractFriction` or a tuple of ``n``; ``initial_state()`` ``2 n`` numbers;
+    ``time_scale()`` positive or ``None``.
 
     A wrong shape would otherwise be broadcast silently (one force for every mass) or
     fail deep inside JAX. Raises ``TypeError`` or ``ValueError`` naming the method."""
@@ -401,6 +382,12 @@ def check_shapes(system: AbstractBeltSystem) -> None:
             )
     for law in laws if isinstance(laws, tuple) else (laws,):
         _check_continuity(law)
+    scale = system.time_scale()
+    if scale is not None and is_concrete(scale) and not np.all(np.asarray(scale) > 0):
+        raise ValueError(
+            f"{owner}.time_scale() must be positive [s] (a forcing's period; infinite for "
+            f"none) or None, got {scale!r}."
+        )
 
 
 def _check_continuity(law: AbstractFriction) -> None:

@@ -54,6 +54,10 @@ class HarmonicForcing(AbstractForce):
         weights = _selector(self.mass, x.shape[0], x.dtype)
         return self.F * jnp.cos(self.Omega * t + self.phase) * weights
 
+    def time_scale(self):
+        """The period ``2 pi / |Omega|`` [s] (infinite for ``Omega = 0``)."""
+        return 2 * jnp.pi / jnp.abs(jnp.asarray(self.Omega))
+
 
 class CubicSpring(AbstractForce):
     r"""A cubic spring to the wall, :math:`-k_3 x_i^3`, on one mass or on every mass.

@@ -24,6 +24,7 @@ import numpy as np
 __all__ = [
     "Parameter",
     "ParameterInfo",
+    "check_fields",
     "check_parameter_values",
     "is_concrete",
     "parameter_values",
@@ -148,3 +149,47 @@ def check_parameter_values(system, values: Mapping[str, Any]) -> None:
                 f"({params[p.at_most].long_name}); got {name} = {lo!r}, "
                 f"{p.at_most} = {hi!r}."
             )
+
+
+def check_fields(obj, info: Mapping[str, ParameterInfo]) -> None:
+    """Check the concrete values of ``obj``'s declared fields against their bounds."""
+    owner = type(obj).__name__
+    fields = {f.name for f in dataclasses.fields(obj)}
+    missing = [k for k in info if k not in fields]
+    if missing:
+        raise TypeError(f"{owner}.parameter_info names {missing}, which are not fields.")
+    unset = [k for k in info if k not in vars(obj)]
+    if unset:
+        raise TypeError(
+            f"{owner}: its `__init__` did not set the parameter field(s) {unset} (an "
+            "`__init__` inherited from a built-in class sets that class's fields only). "
+            "Write an `__init__` that sets every field, or subclass the abstract base "
+            "class (e.g. models.AbstractBeltSystem) instead of a built-in one."
+        )
+    for name, spec in info.items():
+        value = getattr(obj, name)
+        items = value if isinstance(value, tuple) else (value,)
+        for v in items:
+            if not is_concrete(v):
+                continue
+            try:
+                arr = np.asarray(v, dtype=np.float64)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"{owner}: `{name}` must be a real number, got {v!r}.") from e
+            if np.any(spec.violations(arr)):
+                raise ValueError(
+                    f"{owner}: `{name}` ({spec.long_name}) must be finite and lie in "
+                    f"{spec.bounds_text()} [{spec.units}], got {v!r}."
+                )
+        if spec.at_most is not None:
+            hi = getattr(obj, spec.at_most)
+            pairs = zip(items, hi if isinstance(hi, tuple) else (hi,) * len(items), strict=False)
+            for lo_v, hi_v in pairs:
+                if (
+                    is_concrete(lo_v)
+                    and is_concrete(hi_v)
+                    and np.any(np.asarray(lo_v, np.float64) > np.asarray(hi_v, np.float64))
+                ):
+                    raise ValueError(
+                        f"{owner}: `{name}` ({lo_v!r}) must not exceed `{spec.at_most}` ({hi_v!r})."
+                    )

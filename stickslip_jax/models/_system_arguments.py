@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -16,9 +17,11 @@ from ._forces import CubicSpring, HarmonicForcing
 __all__ = [
     "constructor_repr",
     "extra_forces",
+    "forces_depend_on_time",
     "forces_tuple",
     "friction_argument",
     "scalar_or_tuple",
+    "shortest_time_scale",
 ]
 
 
@@ -72,6 +75,17 @@ def extra_forces(forces: tuple[AbstractForce, ...], t, x, v):
     for f in forces:
         total = total + f(t, x, v)
     return total
+
+
+def forces_depend_on_time(forces: tuple[AbstractForce, ...]) -> bool:
+    """Whether any of ``forces`` depends on ``t`` itself (``AbstractForce.explicit_time``)."""
+    return any(type(f).explicit_time for f in forces)
+
+
+def shortest_time_scale(forces: tuple[AbstractForce, ...]):
+    """The shortest :meth:`AbstractForce.time_scale` of ``forces``, or ``None``."""
+    scales = [s for s in (f.time_scale() for f in forces) if s is not None]
+    return functools.reduce(jnp.minimum, scales) if scales else None
 
 
 def _plain(value) -> bool:

@@ -24,9 +24,11 @@ from ._parameters import ParameterInfo
 from ._system_arguments import (
     constructor_repr,
     extra_forces,
+    forces_depend_on_time,
     forces_tuple,
     friction_argument,
     scalar_or_tuple,
+    shortest_time_scale,
 )
 
 __all__ = ["BeltSystem", "SingleMassBelt", "SpringBlockChain", "TwoMassBelt"]
@@ -184,7 +186,10 @@ class SingleMassBelt(AbstractBeltSystem):
         return self.friction_law
 
     def explicit_time_dependence(self) -> bool:
-        return any(type(f).explicit_time for f in self.forces)
+        return forces_depend_on_time(self.forces)
+
+    def time_scale(self):
+        return shortest_time_scale(self.forces)
 
     def initial_state(self):
         return (0.0, 0.0)
@@ -293,7 +298,10 @@ class SpringBlockChain(AbstractBeltSystem):
         return self.friction_law
 
     def explicit_time_dependence(self) -> bool:
-        return any(type(f).explicit_time for f in self.forces)
+        return forces_depend_on_time(self.forces)
+
+    def time_scale(self):
+        return shortest_time_scale(self.forces)
 
     def initial_state(self):
         state = []
@@ -382,7 +390,10 @@ class BeltSystem(AbstractBeltSystem):
         return self.friction_law
 
     def explicit_time_dependence(self) -> bool:
-        return any(type(f).explicit_time for f in self.forces)
+        return forces_depend_on_time(self.forces)
+
+    def time_scale(self):
+        return shortest_time_scale(self.forces)
 
     def initial_state(self):
         return self.initial

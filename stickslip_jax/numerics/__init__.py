@@ -1,6 +1,10 @@
 """Numerics: the regularised vector field, the sticking projection, the straight-line
 Runge-Kutta step, the projected diffrax solver and its options."""
 
+from ._controller import (
+    STEPS_PER_TIME_SCALE as STEPS_PER_TIME_SCALE,
+    max_step as max_step,
+)
 from ._field import (
     Args as Args,
     can_hold as can_hold,

@@ -14,7 +14,33 @@ from jaxtyping import Array, ArrayLike, Bool, PyTree
 
 from ._field import Args
 
-__all__ = ["AbstractWrappingController", "EscapeStop", "escaped", "window_controller"]
+__all__ = [
+    "STEPS_PER_TIME_SCALE",
+    "AbstractWrappingController",
+    "EscapeStop",
+    "escaped",
+    "max_step",
+    "window_controller",
+]
+
+#: Steps per time scale of a system's time-dependent forces, at least
+#: (``AbstractBeltSystem.time_scale``; a harmonic forcing's period): a step is at most
+#: ``time_scale / STEPS_PER_TIME_SCALE`` long. Without it a stuck mass's steps grew to
+#: several forcing periods (nothing to control), and a forced Coulomb mass at
+#: ``Omega = 20`` stepped over its break-aways (positions 0.19 m off the exact
+#: solution; with the cap 1.3e-6). ``hidden_breakaway`` then samples every
+#: ``time_scale / 64`` and fits parabolas between the samples.
+STEPS_PER_TIME_SCALE: int = 8
+
+
+def max_step(system, dtype) -> Array | None:
+    """The longest step [s] of a solve of ``system``: ``system.time_scale() /``
+    :data:`STEPS_PER_TIME_SCALE`, or ``None`` (no limit) when the system has no time
+    scale (no force depends on time itself: the paper's system)."""
+    scale = system.time_scale()
+    if scale is None:
+        return None
+    return jnp.asarray(scale, dtype) / STEPS_PER_TIME_SCALE
 
 
 def escaped(y: dict, args: Args) -> Bool[Array, ""]:
@@ -83,16 +109,17 @@ class EscapeStop(AbstractWrappingController):
 
 def window_controller(args: Args, rtol: ArrayLike, atol: ArrayLike, norm, dtype) -> EscapeStop:
     """The controller of a solve of the library's state: diffrax's PID controller on
-    ``norm``, a step end held at ``args.t_window`` (``ClipStepSizeController``), and
-    :class:`EscapeStop`.
+    ``norm`` with steps of at most :func:`max_step`, a step end held at
+    ``args.t_window`` (``ClipStepSizeController``), and :class:`EscapeStop`.
 
     The clip looks up its index with two small ``while_loop``s per step. A loop-free
     index for the single ``t_window`` was tried four times and gives the same index,
     but without the loops XLA fuses the twin pass's controller arithmetic differently,
     and its rounding changes (benchmarks/RESULTS.md, section AD)."""
+    dtmax = max_step(args.system, dtype)
     return EscapeStop(
         diffrax.ClipStepSizeController(
-            diffrax.PIDController(rtol=rtol, atol=atol, norm=norm),
+            diffrax.PIDController(rtol=rtol, atol=atol, norm=norm, dtmax=dtmax),
             step_ts=jnp.reshape(jnp.asarray(args.t_window, dtype), (1,)),
         )
     )

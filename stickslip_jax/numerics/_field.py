@@ -21,6 +21,7 @@ __all__ = [
     "can_hold",
     "forces_of",
     "hidden_breakaway",
+    "hidden_stick",
     "interleave",
     "positions",
     "project",
@@ -152,29 +153,107 @@ def project(args: Args, t1, y0: dict, y1: dict) -> dict:
 #: Three (``h / 4``) missed the excursion of ``tests/test_solve.py``'s forced mass in
 #: ``classify_grid``'s steps (amplitude 0.82 against 0.43); seven cost a forced single
 #: mass 1.34x its time (0.50 -> 0.67 s, 256 points), and nothing where no force depends
-#: on time itself. An excursion shorter than an eighth of a step can still be missed.
+#: on time itself.
 _INTERIOR = tuple(k / 8 for k in range(1, 8))
 
 
 def hidden_breakaway(args: Args, t0, t1, y0: dict, y1: dict) -> Bool[Array, ""]:
     """Whether a step hides a break-away: a mass stuck and held at both ends of the step
-    whose applied force exceeds its static limit at an interior time ``t0 + k h / 8``
-    (the state interpolated linearly; a held mass moves on a straight line).
+    whose applied force exceeds its static limit inside it, at an interior time
+    ``t0 + k h / 8`` (the state interpolated linearly; a held mass moves on a straight
+    line) or at the peak of a parabola through three neighbouring samples (a peak
+    between two samples).
 
     A held mass's motion has no error to control, so the steps grow long while every
     mass is stuck; a force that depends on time itself (a forcing) can pass the limit
     and come back between the stages of one step, and the mass would stay stuck through
     it (a forced Coulomb mass broke away 4 s late, its positions then 1 m off). The
-    solver rejects such a step; the shorter one lands its stages in the excursion.
+    solver rejects such a step; the shorter one lands its stages in the excursion. With
+    the steps at most an eighth of the forcing's period (``_controller.max_step``) a
+    sample falls every 1/64 of a period, and the parabola finds the peak of an
+    excursion shorter than that (one of 1/140 at ``Omega = 30``, benchmarks/RESULTS.md
+    section AM).
     """
     system = args.system
-    held0 = (y0["stuck"] > 0.5) & can_hold(system, forces_of(system, t0, y0["q"]))
-    held1 = (y1["stuck"] > 0.5) & can_hold(system, forces_of(system, t1, y1["q"]))
-    held = held0 & held1
-    hidden = jnp.zeros_like(held)
-    for theta in _INTERIOR:
-        q = y0["q"] + theta * (y1["q"] - y0["q"])
-        hidden = hidden | (held & ~can_hold(system, forces_of(system, t0 + theta * (t1 - t0), q)))
+    limit = system.static_limits()[None, :]
+    times = (t0, *(t0 + theta * (t1 - t0) for theta in _INTERIOR), t1)
+    states = (
+        y0["q"],
+        *(y0["q"] + theta * (y1["q"] - y0["q"]) for theta in _INTERIOR),
+        y1["q"],
+    )
+    # |F| - F_s at the ends and the interior times, shape (9, C, n): > 0 cannot hold.
+    excess = jnp.stack(
+        [jnp.abs(forces_of(system, t, q)) - limit for t, q in zip(times, states, strict=True)]
+    )
+    held = (y0["stuck"] > 0.5) & (y1["stuck"] > 0.5) & (excess[0] <= 0) & (excess[-1] <= 0)
+    held = held & (limit > 0)
+    # The parabola through each three neighbouring samples, where it bends down and its
+    # peak lies between the outer two.
+    left, centre, right = excess[:-2], excess[1:-1], excess[2:]
+    curvature = left - 2 * centre + right
+    bent = curvature < 0
+    safe = jnp.where(bent, curvature, -1)
+    between = bent & (jnp.abs(left - right) <= 2 * jnp.abs(safe))
+    peak = jnp.where(between, centre - (right - left) ** 2 / (8 * safe), centre)
+    return jnp.any(held & jnp.any((centre > 0) | (peak > 0), axis=0))
+
+
+def hidden_stick(args: Args, y0: dict, y1: dict, slope0, slope1) -> Bool[Array, ""]:
+    """Whether a step hides a stick: a mass slipping at both ends of the step, its
+    relative velocity ``w`` of one sign at both, whose velocity reaches the belt's and
+    comes back inside the step.
+
+    ``slope0``, ``slope1``: ``h dq/dt`` at the step's ends (shape of ``y0["q"]``). ``w``
+    inside the step is the cubic Hermite interpolant of its end values and slopes; the
+    step hides a stick where an extremum of the interpolant strictly inside the step
+    has the other sign, or lies inside the band, with both ends outside the band.
+
+    The projection sees a crossing of ``w = 0`` only at a step's ends. A mass that
+    reaches the belt speed tangentially (its slip acceleration near zero there, with a
+    force between the kinetic and the static friction) overshoots it for a moment and
+    comes back, and one step can span both crossings: it slipped on where the exact
+    solution sticks (a forced Coulomb mass: positions 2.6e-3 m off for 2.6 s). The
+    solver rejects such a step, and the shorter one ends past the first crossing
+    (where it can stick or, beyond its static limit, slip the other way). For a law
+    continuous at break-away such a touch has ``|F| = F_s`` with the force moving out
+    of the limit (a graze, no stick), so the solver checks laws with a static excess
+    only (``models.has_static_excess``). An extremum found from the end slopes costs
+    nothing measurable (sampling the dense output at 7 times cost 2x on a Coulomb mass).
+    """
+    v0 = args.system.belt_velocity()
+    w0 = v0 - velocities(y0["q"])
+    w1 = v0 - velocities(y1["q"])
+    m0, m1 = -velocities(slope0), -velocities(slope1)
+    # w(s) = (2s^3 - 3s^2 + 1) w0 + (s^3 - 2s^2 + s) m0 + (3s^2 - 2s^3) w1 + (s^3 - s^2) m1
+    # on s in [0, 1]; w'(s) = a s^2 + b s + m0.
+    a = 6 * (w0 - w1) + 3 * (m0 + m1)
+    b = -6 * (w0 - w1) - 4 * m0 - 2 * m1
+    disc = b * b - 4 * a * m0
+    root = jnp.sqrt(jnp.maximum(disc, 0))
+    linear = a == 0
+    # Both ends outside the band: a mass that slips from inside it (it cannot hold) is
+    # leaving the belt speed, not reaching it.
+    outside = (jnp.abs(w0) > args.band) & (jnp.abs(w1) > args.band)
+    slipping = (y0["stuck"] < 0.5) & (y1["stuck"] < 0.5) & (w0 * w1 > 0) & outside
+    slipping = slipping & (disc >= 0)
+    hidden = jnp.zeros_like(slipping)
+    for sign in (1, -1):
+        s = jnp.where(
+            linear,
+            -m0 / jnp.where(b == 0, 1, b),
+            (-b + sign * root) / (2 * jnp.where(linear, 1, a)),
+        )
+        inside = (s > 0) & (s < 1)
+        s2, s3 = s * s, s * s * s
+        w = (
+            (2 * s3 - 3 * s2 + 1) * w0
+            + (s3 - 2 * s2 + s) * m0
+            + (3 * s2 - 2 * s3) * w1
+            + (s3 - s2) * m1
+        )
+        touched = (w * w0 <= 0) | (jnp.abs(w) <= args.band)
+        hidden = hidden | (slipping & inside & touched)
     return jnp.any(hidden)
 
 

@@ -19,8 +19,9 @@ import jax.tree_util as jtu
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float, PyTree
 
+from ..models import has_static_excess
 from ._controller import window_controller
-from ._field import Args, hidden_breakaway, project, project_initial, vector_field
+from ._field import Args, hidden_breakaway, hidden_stick, project, project_initial, vector_field
 from ._rk import invalidate_fsal, positions_velocities_step, reset_fsal, straight_line_capable
 from ._tracing import traced_once
 
@@ -172,8 +173,15 @@ def _projected_step(projected: ProjectedSolver, terms, t0, t1, y0, args, solver_
         lambda e: jnp.where(finite, e, jnp.where(give_up, 0, jnp.inf).astype(e.dtype)), y_error
     )
     y1 = project(args, t1, y0, y1_raw)
+    hidden = None
     if args.system.explicit_time_dependence():  # decided before tracing
-        hidden = hidden_breakaway(args, t0, t1, y0, y1) & ~give_up
+        hidden = hidden_breakaway(args, t0, t1, y0, y1)
+    if has_static_excess(args.system):  # decided before tracing
+        slopes = _end_slopes(projected.solver, terms, t0, t1, y0, y1_raw, args, dense_info)
+        stick = hidden_stick(args, y0, y1, *slopes)
+        hidden = stick if hidden is None else hidden | stick
+    if hidden is not None:
+        hidden = hidden & ~give_up
         y_error = jtu.tree_map(lambda e: jnp.where(hidden, jnp.inf, e).astype(e.dtype), y_error)
     changed = jnp.any(y1["q"] != y1_raw["q"]) | jnp.any(y1["stuck"] != y1_raw["stuck"])
     inner_state = reset_fsal(inner_state, changed)
@@ -185,6 +193,20 @@ def _projected_step(projected: ProjectedSolver, terms, t0, t1, y0, args, solver_
         )
         inner_state = invalidate_fsal(inner_state, adjusted)
     return y1_adjusted, y_error, dense_info, (inner_state, acc), result
+
+
+def _end_slopes(solver, terms, t0, t1, y0, y1, args, dense_info: dict) -> tuple[Array, Array]:
+    """``h dq/dt`` at both ends of a step ``y0 -> y1`` (``y1`` before the projection):
+    the first and last stages of an explicit Runge-Kutta method that is
+    first-same-as-last (Tsit5, Dopri5, Dopri8, Bosh3), else the vector field at both
+    ends (two more evaluations: the last stage of Heun's or Ralston's method is a
+    predictor, 7 % off the end's slope for Ralston's)."""
+    tableau = getattr(solver, "tableau", None)
+    if isinstance(solver, diffrax.AbstractERK) and getattr(tableau, "fsal", False):
+        k = dense_info["k"]["q"]
+        return k[0], k[-1]
+    h = t1 - t0
+    return h * solver.func(terms, t0, y0, args)["q"], h * solver.func(terms, t1, y1, args)["q"]
 
 
 def _q_norm(tree: dict) -> Array:

@@ -58,6 +58,11 @@ class HarmonicForce:
         drive = self.F * np.cos(self.Omega * np.asarray(t, dtype=float) + self.phase)
         return _weights(self.mass, x) * drive
 
+    @property
+    def period(self) -> float:
+        """``2 pi / |Omega|`` (infinite for ``Omega = 0``)."""
+        return 2 * np.pi / abs(self.Omega) if self.Omega else np.inf
+
 
 @dataclass(frozen=True)
 class CubicSpringForce:

@@ -65,6 +65,9 @@ from ._system import (
 __all__ = ["ExactSolution", "Segment", "SwitchEvent", "solve_exact"]
 
 _MAX_ZERO_SEGMENTS = 64
+#: DOP853's steps per forcing period by default (``solve_exact(max_step=None)``); with
+#: 7 interior samples per step a switching condition is looked at 256 times a period.
+STEPS_PER_FORCING_PERIOD = 32
 
 Modes = tuple[int, ...]
 
@@ -320,7 +323,7 @@ def solve_exact(
     *,
     rtol: float = 1e-11,
     atol: float = 1e-12,
-    max_step: float = math.inf,
+    max_step: float | None = None,
 ) -> ExactSolution:
     """Integrate the non-smooth model exactly (event-driven mode switching).
 
@@ -334,8 +337,12 @@ def solve_exact(
             in the mode dictated by its applied force.
         t_end: Final time (> 0).
         rtol, atol: Tolerances of DOP853.
-        max_step: Maximum step of DOP853 (not needed for correctness: double crossings
-            inside a step are caught by interior sampling).
+        max_step: Maximum step of DOP853. ``None``: a 32nd of the system's
+            :attr:`~ExactSystem.forcing_period` where it has one, else none. A stuck
+            mass's steps are not limited by the error control, and a forcing that
+            passes the static limit and comes back between the interior samples of a
+            step would be missed (a forced Coulomb mass at ``Omega = 20`` with no
+            limit: positions 0.66 m off the converged solution).
 
     Returns:
         The piecewise solution, its switching events and stick intervals.
@@ -352,6 +359,9 @@ def solve_exact(
         y0 = default
     y = finite_state(y0, s.n)
     y_init = y.copy()
+    if max_step is None:
+        period = s.forcing_period
+        max_step = math.inf if period is None else period / STEPS_PER_FORCING_PERIOD
     opts = {"rtol": rtol, "atol": atol, "max_step": max_step}
     tol_t = 1e-13 * max(1.0, t_end)
     modes = initial_modes = _initial_modes(s, y)

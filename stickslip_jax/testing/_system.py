@@ -101,6 +101,8 @@ class ExactSystem:
             It is called with ``x, v`` of shape ``(n,)`` and a float ``t``, or with
             ``x, v`` of shape ``(n, k)`` and ``t`` of shape ``(k,)`` (the interior
             samples of a step), and must return an array broadcastable to ``x``'s shape.
+            One with a ``period`` attribute [s] (a forcing's) limits ``solve_exact``'s
+            steps (:attr:`forcing_period`).
     """
 
     v0: float
@@ -143,6 +145,15 @@ class ExactSystem:
     def n(self) -> int:
         """Number of masses."""
         return int(self.masses.size)
+
+    @property
+    def forcing_period(self) -> float | None:
+        """The shortest ``period`` [s] of the extra forces that declare one (a harmonic
+        force's ``2 pi / Omega``), or ``None``."""
+        extra = self.extra
+        parts = extra.parts if isinstance(extra, _SumForces) else (extra,)
+        periods = [float(p.period) for p in parts if getattr(p, "period", None) is not None]
+        return min(periods) if periods else None
 
     @property
     def static_limits(self) -> NDArray[np.float64]:
