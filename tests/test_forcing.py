@@ -142,3 +142,23 @@ def test_the_hidden_stick_checks_end_slopes_are_the_fields(solver):
     h = t1 - t0
     np.testing.assert_allclose(slope0, h * field(t0, y0, None)["q"], rtol=1e-12)
     np.testing.assert_allclose(slope1, h * field(t1, y1, None)["q"], rtol=1e-12)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "law",
+    [models.Stribeck(), models.Coulomb(static=1.0, kinetic=0.6)],
+    ids=lambda law: type(law).__name__,
+)
+def test_a_forced_chain_converges_to_the_exact_solution(law):
+    # Three blocks, the middle one forced at Omega = 25 rad/s (period 0.25 s), 60 s:
+    # at tight settings the positions converge to the exact solution (measured 1.4e-7
+    # and 7.7e-9; at the defaults 1.6e-4 and 4.2e-6, the band's error). Without the step
+    # cap and the hidden-stick check the Coulomb chain was 0.14 m off.
+    force = models.HarmonicForcing(F=0.5, Omega=25.0, mass=2)
+    chain = models.SpringBlockChain(3, v0=0.3, friction=law, forces=force)
+    ts = np.linspace(0.0, 60.0, 6001)
+    exact = reference.solve_exact(chain, None, 60.0).sample(ts)[:, 0::2].T
+    tight = ss.Numerics(rtol=1e-11, atol=1e-11, regularisation=1e-8)
+    traj = ss.simulate(chain, ts=ts, numerics=tight)
+    np.testing.assert_allclose(traj.position.values, exact, atol=1e-6)
