@@ -9,6 +9,7 @@ same way (``RESULTS.event_occurred``) without the event's state in the loop
 
 import diffrax
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, PyTree
 
@@ -36,11 +37,13 @@ STEPS_PER_TIME_SCALE: int = 8
 def max_step(system, dtype) -> Array | None:
     """The longest step [s] of a solve of ``system``: ``system.time_scale() /``
     :data:`STEPS_PER_TIME_SCALE`, or ``None`` (no limit) when the system has no time
-    scale (no force depends on time itself: the paper's system)."""
+    scale (no force depends on time itself: the paper's system). A numerical choice,
+    not part of the model: no gradient flows through it (``jax.grad`` of an amplitude
+    with respect to a forcing frequency differentiates the solution, not the steps)."""
     scale = system.time_scale()
     if scale is None:
         return None
-    return jnp.asarray(scale, dtype) / STEPS_PER_TIME_SCALE
+    return jax.lax.stop_gradient(jnp.asarray(scale, dtype)) / STEPS_PER_TIME_SCALE
 
 
 def escaped(y: dict, args: Args) -> Bool[Array, ""]:
