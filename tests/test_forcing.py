@@ -2,9 +2,11 @@
 
 A stuck mass moves with the belt on a straight line, which the step control integrates
 without error, so its steps grow long; a forcing can pass the static limit and come
-back inside one step. The solvers cap the steps at a fraction of the system's
-``time_scale()`` (a forcing's period), and the exact reference caps DOP853's steps at a
-32nd of the forcing period.
+back inside one step. The solvers cap the steps at an eighth of the system's
+``time_scale()`` (a forcing's period), look for a break-away between the samples of a
+held step, and reject a step over which a slipping mass's velocity touches the belt's
+and comes back (a hidden stick); the exact reference caps DOP853's steps at a 32nd of
+the forcing period.
 """
 
 from __future__ import annotations
@@ -118,6 +120,11 @@ def test_a_forcing_faster_than_a_stuck_step_is_resolved():
     for i, omega in enumerate(omegas):
         want = reference.reference_indicators(_forced(omega), y0=Y0, t_end=40.0, t_transient=20.0)
         np.testing.assert_allclose(ds.amplitude.values[i], want["A"], rtol=1e-4)
+        point = ds.isel(Omega=i)
+        np.testing.assert_allclose(point.max_stick_time.values, want["max_stick_time"], atol=5e-4)
+        np.testing.assert_array_equal(point.stick_count.values, want["stick_count"])
+        np.testing.assert_array_equal(point.stick_class.values, want["stick_class"])
+        np.testing.assert_array_equal(point.chaotic.values, want["chaotic"])
 
 
 @pytest.mark.parametrize(
