@@ -9,7 +9,8 @@ them honest (CHANGELOG, RESULTS.md section AM):
 - the *hidden-stick check*: a step over which a slipping mass's velocity reaches the
   belt's and comes back is rejected (laws with a static excess only, Coulomb's).
 
-Each system's grid (``classify_grid``, the full protocol over 40 s, 1024 points) is
+Each system's grid (``classify_grid``, the full protocol over 40 s, ``--side`` squared
+points, default 1024) is
 timed in fresh processes, with the checks (the library as it is) and without them (the
 cap and the check switched off in the child before its first call), alternated
 ``--rounds`` times; the median steady call of each. On a line of 16 forcing
@@ -20,6 +21,7 @@ most a 32nd of the period).
 Usage::
 
     python benchmarks/forced_steps.py --json benchmarks/build/forced_steps.json
+    python benchmarks/forced_steps.py --part cost --side 64 --rounds 6
     python benchmarks/forced_steps.py --quick      # one round, 4 frequencies
 """
 
@@ -51,10 +53,12 @@ case = os.environ["CASE"]
 protocol = dict(t_end=40.0, t_transient=20.0, y0=(0.0, 0.1))
 if case == "coulomb":
     system = models.SingleMassBelt(v0=0.1, friction=law)
-    grid = dict(v0=np.linspace(0.05, 0.5, 32), k=np.linspace(0.5, 2.0, 32))
+    side = int(os.environ["SIDE"])
+    grid = dict(v0=np.linspace(0.05, 0.5, side), k=np.linspace(0.5, 2.0, side))
 elif case == "forced":
     system = models.SingleMassBelt(v0=0.1, friction=law, forces=models.HarmonicForcing(F=0.4))
-    grid = dict(v0=np.linspace(0.05, 0.5, 32), Omega=np.linspace(0.5, 30.0, 32))
+    side = int(os.environ["SIDE"])
+    grid = dict(v0=np.linspace(0.05, 0.5, side), Omega=np.linspace(0.5, 30.0, side))
 else:  # the line compared with the exact reference
     system = models.SingleMassBelt(v0=0.1, friction=law, forces=models.HarmonicForcing(F=0.4))
     grid = dict(Omega=json.loads(os.environ["OMEGAS"]))
@@ -69,8 +73,8 @@ print(json.dumps({"steady_s": steady, "amplitude": ds.amplitude.values.ravel().t
 """
 
 
-def _child(variant: str, case: str, steady: int, omegas=()) -> dict:
-    env = dict(os.environ, VARIANT=variant, CASE=case, STEADY=str(steady))
+def _child(variant: str, case: str, steady: int, omegas=(), side: int = 32) -> dict:
+    env = dict(os.environ, VARIANT=variant, CASE=case, STEADY=str(steady), SIDE=str(side))
     env["OMEGAS"] = json.dumps(list(omegas))
     out = subprocess.run(
         [sys.executable, "-c", CHILD], env=env, cwd=C.REPO, capture_output=True, text=True
@@ -80,20 +84,20 @@ def _child(variant: str, case: str, steady: int, omegas=()) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def part_cost(rounds: int, out: dict) -> None:
+def part_cost(rounds: int, out: dict, side: int = 32) -> None:
     rows = []
     for case in ("coulomb", "forced"):
         times = {"on": [], "off": []}
         steps = {}
         for r in range(rounds):
             for variant in ("on", "off") if r % 2 == 0 else ("off", "on"):
-                res = _child(variant, case, steady=5)
+                res = _child(variant, case, steady=5, side=side)
                 times[variant] += res["steady_s"]
                 steps[variant] = res["n_steps"]
         on, off = np.median(times["on"]), np.median(times["off"])
         rows.append([case, off, on, on / off, steps["off"], steps["on"]])
         out[case] = {"times_s": times, "mean_steps": steps}
-    print("## steady call of a 1024-point grid, without and with the checks")
+    print(f"## steady call of a {side * side}-point grid, without and with the checks")
     headers = ["grid", "without [s]", "with [s]", "ratio", "steps without", "steps with"]
     print(C.table(headers, rows))
 
@@ -126,16 +130,21 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--rounds", type=int, default=4)
     parser.add_argument("--frequencies", type=int, default=16)
+    parser.add_argument("--side", type=int, default=32, help="grid points per axis")
+    parser.add_argument("--part", action="append", choices=["accuracy", "cost"])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json")
     args = parser.parse_args(argv)
     if args.quick:
         args.rounds, args.frequencies = 1, 4
-    info = C.machine_info(rounds=args.rounds, frequencies=args.frequencies)
+    parts = args.part or ["accuracy", "cost"]
+    info = C.machine_info(rounds=args.rounds, frequencies=args.frequencies, side=args.side)
     C.print_info(info)
     out: dict = {"info": info}
-    part_accuracy(args.frequencies, out)
-    part_cost(args.rounds, out)
+    if "accuracy" in parts:
+        part_accuracy(args.frequencies, out)
+    if "cost" in parts:
+        part_cost(args.rounds, out, args.side)
     out["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     print(f"load average at the end: {out['load_average_end']}")
     C.save_json(args.json, out)

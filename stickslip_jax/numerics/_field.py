@@ -218,8 +218,9 @@ def hidden_stick(args: Args, y0: dict, y1: dict, slope0, slope1) -> Bool[Array, 
     (where it can stick or, beyond its static limit, slip the other way). For a law
     continuous at break-away such a touch has ``|F| = F_s`` with the force moving out
     of the limit (a graze, no stick), so the solver checks laws with a static excess
-    only (``models.has_static_excess``). An extremum found from the end slopes costs
-    nothing measurable (sampling the dense output at 7 times cost 2x on a Coulomb mass).
+    only (``models.has_static_excess``). The extremum from the end slopes costs a
+    Coulomb mass's grid about 1.08x (sampling the dense output at 7 times cost 2x;
+    benchmarks/RESULTS.md, section AM).
     """
     v0 = args.system.belt_velocity()
     w0 = v0 - velocities(y0["q"])
