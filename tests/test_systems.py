@@ -125,37 +125,44 @@ def test_chains_against_the_exact_solution(n):
 def test_chain_lyapunov_separates_chaos_from_periodic_motion():
     ds = ss.classify_grid(_chain(3), v0=np.array([0.2, 1.2]), indicators=("twin", "lyapunov"))
     chaotic, regular = ds.lyapunov.values
-    assert chaotic > 0.03  # exact over 1000 s: 0.059 s-1 (test below)
+    assert chaotic > 0.03  # exact over 500 s: 0.057 s-1 (and the test below)
     assert abs(regular) < 0.01
+
+
+def _exact_benettin(system, duration, segment=1.0, d0=1e-9):
+    """Benettin's method on the exact event-driven flow: after the 60 s transient, a
+    separation ``d0`` along ``(1, ..., 1) / sqrt(2 n)`` renormalised every ``segment``
+    seconds over ``duration`` seconds [s-1]."""
+    exact, y0 = T.exact_system(system)
+    y = np.asarray(T.solve_exact(exact, y0, 60.0).y_final)
+    u, total = np.ones(y.size) / np.sqrt(y.size), 0.0
+    for _ in range(round(duration / segment)):
+        a = T.solve_exact(exact, y, segment).y_final
+        diff = T.solve_exact(exact, y + d0 * u, segment).y_final - a
+        d = np.linalg.norm(diff)
+        total, u, y = total + np.log(d / d0), diff / d, a
+    return total / duration
 
 
 @pytest.mark.slow
 def test_chain_lyapunov_against_the_exact_flow():
-    """Benettin's method on the exact event-driven flow and the library's exponent, both
-    over 1000 s after the transient. The exact estimate itself depends on its
-    renormalisation period here (0.052 s-1 every 10 s, 0.030 every 1 s; over 3000 s
-    0.042 and 0.033), the library's on its separation (0.054 at 1e-8, 0.038 at 1e-7,
-    0.069 at the default 1e-6; over 3000 s 0.056 and 0.055 at 1e-8 and 1e-6): finite-time
-    exponents of this chain are not settled after 1000 s. The library's must lie within
-    the exact ones' range widened by 50 % (it was within 20 % of the 10 s estimate at
-    1e-8, by chance)."""
-    system = models.with_parameters(_chain(3), {"v0": 0.2})
-    exact, y0 = T.exact_system(system)
-    start = np.asarray(T.solve_exact(exact, y0, 60.0).y_final)
-    estimates = []
-    for seg in (10.0, 1.0):
-        d0, u, total, y = 1e-9, np.ones(6) / np.sqrt(6), 0.0, start
-        for _ in range(round(1000.0 / seg)):
-            a = T.solve_exact(exact, y, seg).y_final
-            diff = T.solve_exact(exact, y + d0 * u, seg).y_final - a
-            d = np.linalg.norm(diff)
-            total, u, y = total + np.log(d / d0), diff / d, a
-        estimates.append(total / 1000.0)
-    ds = ss.classify_grid(
-        _chain(3), v0=np.array([0.2]), indicators=(ss.LyapunovExponent(time=1060.0),)
-    )
-    lam = float(ds.lyapunov.squeeze())
-    assert 0.5 * min(estimates) < lam < 1.5 * max(estimates), (lam, estimates)
+    """The 3-block chain's 200 s exponents on 40 belt speeds ``0.15 .. 0.21`` against
+    Benettin's method on the exact flow at the same speeds: their means within 10 %
+    (measured 0.0603 against 0.0624 s-1; on 120 speeds 0.0629 against 0.0611).
+
+    One trajectory's exponent is no reference here: the chain is transiently chaotic at
+    many of these speeds (a trajectory falls onto a periodic orbit after hundreds or
+    thousands of seconds, at a time that depends on every rounding), so two accurate
+    solutions' exponents over 1000-3000 s differ by up to 3x (at ``v0 = 0.16`` the exact
+    flow renormalised every 1 s and every 10 s: 0.028 and 0.082 s-1 over 3000 s).
+    The mean over many speeds is settled (the paired differences' standard error is 6 %
+    of it at 40 speeds): a bias of the smoothed and projected flow of 20 % would fail."""
+    v0 = np.round(np.linspace(0.15, 0.21, 40), 6)
+    ds = ss.classify_grid(_chain(3), v0=v0, indicators=(ss.LyapunovExponent(time=260.0),))
+    assert (ds.lyapunov_status == 0).all()
+    exact = [_exact_benettin(models.with_parameters(_chain(3), {"v0": v}), 200.0) for v in v0]
+    ratio = float(ds.lyapunov.mean()) / np.mean(exact)
+    assert abs(ratio - 1) < 0.1, ratio
 
 
 def test_other_laws_and_forcing_run_everywhere(tmp_path):
