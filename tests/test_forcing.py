@@ -22,6 +22,7 @@ import pytest
 from scipy.optimize import brentq
 
 import stickslip_jax as ss
+import stickslip_jax.api._classify as classify
 from stickslip_jax import models, numerics, testing as reference
 from stickslip_jax.numerics._solver import _end_slopes
 
@@ -125,6 +126,29 @@ def test_a_forcing_faster_than_a_stuck_step_is_resolved():
         np.testing.assert_array_equal(point.stick_count.values, want["stick_count"])
         np.testing.assert_array_equal(point.stick_class.values, want["stick_class"])
         np.testing.assert_array_equal(point.chaotic.values, want["chaotic"])
+
+
+def test_the_step_checks_are_part_of_the_configuration(tmp_path, monkeypatch):
+    """A Dataset names the checks its solves made beyond the error control: none for the
+    paper's system, the hidden-stick check for an unforced Coulomb mass, all three for
+    a forced one. A store written without them (by the library before them, whose
+    forced results differ) is refused, not resumed with mixed results."""
+    assert numerics.step_checks(models.TwoMassBelt()) == {}
+    unforced = models.SingleMassBelt(v0=V0, friction=LAW)
+    assert set(numerics.step_checks(unforced)) == {"stick_check"}
+    assert set(numerics.step_checks(_forced())) == {"step_limit", "breakaway_check", "stick_check"}
+    kw = {"Omega": (1.3, OMEGA, 30.0), "y0": Y0, "t_end": 40.0, "t_transient": 20.0}
+    ds = ss.classify_grid(_forced(), **kw)
+    assert ds.attrs["step_limit"] == f"time_scale/{numerics.STEPS_PER_TIME_SCALE}"
+    assert {"breakaway_check", "stick_check"} <= set(ds.attrs)
+    assert "step_limit" in ss.simulate(_forced(), y0=Y0, t_end=1.0).attrs
+    with monkeypatch.context() as m:
+        m.setattr(classify, "step_checks", lambda system: {})  # the library before them
+        ss.classify_grid(_forced(), **kw, store=tmp_path / "old")
+    with pytest.raises(ss.StoreError, match=r"numerics\.step_limit: .*-> 'time_scale/8'"):
+        ss.classify_grid(_forced(), **kw, store=tmp_path / "old")
+    stored = ss.classify_grid(_forced(), **kw, store=tmp_path / "new")
+    np.testing.assert_array_equal(stored.amplitude.values, ds.amplitude.values)
 
 
 @pytest.mark.parametrize(

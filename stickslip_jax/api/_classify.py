@@ -18,7 +18,14 @@ from ..io import (
     variable_to_json,
 )
 from ..models import AbstractBeltSystem
-from ..numerics import Numerics, Protocol, protocol_config, resolve_numerics, resolve_protocol
+from ..numerics import (
+    Numerics,
+    Protocol,
+    protocol_config,
+    resolve_numerics,
+    resolve_protocol,
+    step_checks,
+)
 from ..sweep import (
     BYTES_PER_POINT,
     Progress,
@@ -266,6 +273,7 @@ def classify_grid(
             **protocol_config(rprot, system.state_names()),
             "chunk_size": size,
             **num.config(),
+            **step_checks(system),
             **indicators_config(resolved),
         }
         if store is None:
@@ -281,6 +289,7 @@ def classify_grid(
                     protocol=protocol_config(rprot, system.state_names()),
                     numerics={
                         **num.config(),
+                        **step_checks(system),
                         "solver_repr": repr(num.solver),
                     },
                     indicators=indicators_config(resolved),

@@ -14,7 +14,7 @@ import xarray as xr
 from ..indicators import CORE_VARIABLES, TwinTest
 from ..io import global_attrs, grid_metadata, parameter_coords
 from ..models import AbstractBeltSystem, with_parameters
-from ..numerics import Protocol
+from ..numerics import Protocol, step_checks
 from ..sweep import (
     MIN_CHUNK_POINTS,
     chunk_values,
@@ -367,6 +367,8 @@ def sensitivity_map(
         "solver": "Kvaerno5 (optimistix.Newton root finder)",
         "adjoint": "ForwardMode (jax.jacfwd)",
         "friction_law": "each law with sign(w) -> tanh(w / smoothing), static plateau",
+        # The smooth solve has no projection: of the step checks only the step limit.
+        **{k: v for k, v in step_checks(system).items() if k == "step_limit"},
     }
     return xr.Dataset(
         data_vars,

@@ -21,6 +21,7 @@ from ..numerics import (
     resolve_numerics,
     resolve_protocol,
     solve_copies,
+    step_checks,
 )
 from ..sweep import BYTES_PER_POINT, Sweep, chunk_size_for, make_grid, run_chunks, template_of
 from ._arguments import Execution, split_arguments, system_argument
@@ -203,6 +204,7 @@ def simulate(
         **system_config(system),
         **protocol_config(rprot, system.state_names()),
         **num.config(),
+        **step_checks(system),
     }
     for key in ("alpha", "delta", "perturbation", "twin_components"):
         config.pop(key)

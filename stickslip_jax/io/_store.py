@@ -16,7 +16,8 @@ resumable or refused with a clear message.
 
 **Configuration.** The manifest holds everything the results depend on: the system
 (class, structure, fixed data), the grid axes and fixed parameters, the protocol, the
-numerics, the indicators, the chunk layout, the versions of stickslip_jax, JAX and
+numerics (with the step checks that apply to the system, ``numerics.step_checks``),
+the indicators, the chunk layout, the versions of stickslip_jax, JAX and
 diffrax, how the results were computed (``compute``: the backend and, on CPUs, XLA's
 loop-kernel threshold and vector width; ``_setup.compute_settings``; a store written
 before it was recorded resumes without it), and what the Dataset is built from. A call

@@ -66,4 +66,5 @@ from ._solver import (
     SolveOutput as SolveOutput,
     solve_copies as solve_copies,
     status_of as status_of,
+    step_checks as step_checks,
 )

@@ -20,7 +20,7 @@ import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float, PyTree
 
 from ..models import has_static_excess
-from ._controller import window_controller
+from ._controller import STEPS_PER_TIME_SCALE, window_controller
 from ._field import Args, hidden_breakaway, hidden_stick, project, project_initial, vector_field
 from ._rk import invalidate_fsal, positions_velocities_step, reset_fsal, straight_line_capable
 from ._tracing import traced_once
@@ -33,6 +33,7 @@ __all__ = [
     "ProjectedSolver",
     "SolveOutput",
     "solve_copies",
+    "step_checks",
 ]
 
 #: A step to a state that is not finite is rejected unless it is at most this many
@@ -222,6 +223,35 @@ def _q_norm(tree: dict) -> Array:
     ``--xla_cpu_experimental_ynn_fusion_type=-LIBRARY_FUSION_TYPE_REDUCE`` removes it.
     """
     return optx.rms_norm(tree["q"])
+
+
+def step_checks(system) -> dict[str, str]:
+    """The checks of ``system``'s solves beyond the error control, as configuration
+    entries: decided from the system's structure before tracing, as
+    :class:`ProjectedSolver` decides them, and empty where none applies (the paper's
+    system and the unforced built-ins with a continuous law).
+
+    - ``step_limit``: where ``system.time_scale()`` is declared (a forcing's period):
+      every step at most ``time_scale / STEPS_PER_TIME_SCALE``;
+    - ``breakaway_check``: where a force depends on time itself
+      (``explicit_time_dependence()``): the static limit of each held mass checked at
+      nine times of each step and at the peaks of the parabolas through them;
+    - ``stick_check``: where a law has a static excess (``has_static_excess``): a step
+      over which a slipping mass's velocity touches the belt's is rejected.
+
+    Part of a Dataset's configuration and of a store's: the results of such a system
+    depend on them (a forced Coulomb mass's amplitudes changed by up to 147 % when
+    they were added), so a store written without them is refused, not resumed with
+    mixed results.
+    """
+    checks = {}
+    if system.time_scale() is not None:
+        checks["step_limit"] = f"time_scale/{STEPS_PER_TIME_SCALE}"
+    if system.explicit_time_dependence():
+        checks["breakaway_check"] = "9 samples per step and their parabolas"
+    if has_static_excess(system):
+        checks["stick_check"] = "cubic Hermite extremum of w from the end slopes"
+    return checks
 
 
 def status_of(result: diffrax.RESULTS, state: Array) -> Array:
