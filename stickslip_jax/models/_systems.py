@@ -10,8 +10,6 @@ with a stiffness matrix ``K``, a damping matrix ``C``, optional extra smooth for
 and one friction law ``T_i`` per mass.
 """
 
-from __future__ import annotations
-
 from typing import ClassVar
 
 import equinox as eqx
@@ -122,7 +120,29 @@ class TwoMassBelt(AbstractBeltSystem):
         return (0.01, 0.5, 0.01, 0.5)
 
 
-class SingleMassBelt(AbstractBeltSystem):
+class AbstractLawsAndForcesSystem(AbstractBeltSystem):
+    """What the single mass, the chain and the matrix system share: a belt at ``v0``, the
+    friction law(s) ``friction_law`` and the extra forces ``forces`` (fields of the
+    final classes), whose time dependence and time scale are the system's."""
+
+    v0: eqx.AbstractVar[float]
+    friction_law: eqx.AbstractVar[AbstractFriction | tuple[AbstractFriction, ...]]
+    forces: eqx.AbstractVar[tuple[AbstractForce, ...]]
+
+    def belt_velocity(self):
+        return jnp.asarray(self.v0)
+
+    def friction(self):
+        return self.friction_law
+
+    def explicit_time_dependence(self) -> bool:
+        return forces_depend_on_time(self.forces)
+
+    def time_scale(self):
+        return shortest_time_scale(self.forces)
+
+
+class SingleMassBelt(AbstractLawsAndForcesSystem):
     r"""One mass on a belt: the classic friction oscillator.
 
     .. math:: m x'' = -k x - c x' + f(t, x, x') + T(v_0 - x')
@@ -173,29 +193,17 @@ class SingleMassBelt(AbstractBeltSystem):
     def n(self) -> int:
         return 1
 
-    def belt_velocity(self):
-        return jnp.asarray(self.v0)
-
     def masses(self):
         return jnp.reshape(jnp.asarray(self.m), (1,))
 
     def applied_forces(self, t, x, v):
         return -self.k * x - self.c * v + extra_forces(self.forces, t, x, v)
 
-    def friction(self):
-        return self.friction_law
-
-    def explicit_time_dependence(self) -> bool:
-        return forces_depend_on_time(self.forces)
-
-    def time_scale(self):
-        return shortest_time_scale(self.forces)
-
     def initial_state(self):
         return (0.0, 0.0)
 
 
-class SpringBlockChain(AbstractBeltSystem):
+class SpringBlockChain(AbstractLawsAndForcesSystem):
     r"""A Burridge-Knopoff chain of ``n`` blocks on a belt.
 
     Blocks ``j = 1..n`` ride on the belt; each is held by a leaf spring ``k_p`` to a
@@ -279,9 +287,6 @@ class SpringBlockChain(AbstractBeltSystem):
     def n(self) -> int:
         return self.blocks
 
-    def belt_velocity(self):
-        return jnp.asarray(self.v0)
-
     def masses(self):
         return per_mass(self.m, self.n)
 
@@ -294,15 +299,6 @@ class SpringBlockChain(AbstractBeltSystem):
             force = force + jnp.concatenate([pull, zero]) - jnp.concatenate([zero, pull])
         return force + extra_forces(self.forces, t, x, v)
 
-    def friction(self):
-        return self.friction_law
-
-    def explicit_time_dependence(self) -> bool:
-        return forces_depend_on_time(self.forces)
-
-    def time_scale(self):
-        return shortest_time_scale(self.forces)
-
     def initial_state(self):
         state = []
         for j in range(1, self.n + 1):
@@ -310,7 +306,7 @@ class SpringBlockChain(AbstractBeltSystem):
         return tuple(state)
 
 
-class BeltSystem(AbstractBeltSystem):
+class BeltSystem(AbstractLawsAndForcesSystem):
     r"""``n`` masses with a general linear stiffness and damping, given as matrices.
 
     .. math:: M x'' = -K x - C x' + f(t, x, x') + T(v_0 - x')
@@ -375,9 +371,6 @@ class BeltSystem(AbstractBeltSystem):
     def n(self) -> int:
         return int(np.shape(self.stiffness)[0])
 
-    def belt_velocity(self):
-        return jnp.asarray(self.v0)
-
     def masses(self):
         return per_mass(self.m, self.n)
 
@@ -385,15 +378,6 @@ class BeltSystem(AbstractBeltSystem):
         K = jnp.asarray(self.stiffness, x.dtype)
         C = jnp.asarray(self.damping, x.dtype)
         return -(K @ x) - C @ v + extra_forces(self.forces, t, x, v)
-
-    def friction(self):
-        return self.friction_law
-
-    def explicit_time_dependence(self) -> bool:
-        return forces_depend_on_time(self.forces)
-
-    def time_scale(self):
-        return shortest_time_scale(self.forces)
 
     def initial_state(self):
         return self.initial
