@@ -1,8 +1,8 @@
 """The orbit-diagram maxima and periodicity (``indicators=("twin", "maxima")``).
 
 References are analytic (a cubic's maximum, the Coulomb stick-slip cycle) or the exact
-event-driven solution of ``stickslip_jax.testing`` (its located ``v_i = 0`` instants),
-never the code under test."""
+event-driven solution of ``stickslip_jax.testing`` (its located ``v_i = 0`` instants and,
+on a belt at rest, its stick intervals), never the code under test."""
 
 from typing import ClassVar
 
@@ -414,13 +414,13 @@ def test_a_users_monitoring_indicator():
         np.testing.assert_array_equal(ds[name].values, plain[name].values, err_msg=name)
 
 
-def test_stops_at_the_top_of_forced_swings_are_no_maxima():
-    """A forced mass on a belt at rest (Den Hartog's stop-and-go oscillator): at the end
-    of each swing it stops and sticks, then slides back. ``x_i'`` goes from ``+`` to 0,
-    not to ``-``: no maximum, as in the exact solution. The step into stick ends with
-    the slope snapped to 0, and its root fell at ``s = 1`` or an ulp away: stops were
-    counted by rounding (at F = 1 two stops and one break-away of the three stops at the
-    top, period_1; at F = 2 two of three, aperiodic_regular)."""
+def test_stops_at_the_top_of_forced_swings_are_maxima():
+    """A forced mass on a belt at rest (Den Hartog's oscillator with stops): at the end
+    of each swing it stops and sticks, then slides back; at the top that is a maximum
+    held for a while, at the stuck position (the exact reference: a stick entered moving
+    forward and left moving backwards). Without it the orbit diagram of such a mass was
+    empty (``no_maxima``); before that, the step into stick ended with the slope snapped
+    to 0 and stops were counted by rounding."""
     law = models.Coulomb(static=0.6, kinetic=0.5)
     system = models.SingleMassBelt(v0=0.0, friction=law, forces=models.HarmonicForcing())
     grid = {"F": np.array([1.0, 2.0]), "Omega": 0.5}
@@ -429,8 +429,28 @@ def test_stops_at_the_top_of_forced_swings_are_no_maxima():
     for f in grid["F"]:
         forced = models.with_parameters(system, {"F": f, "Omega": 0.5})
         sol = T.solve_exact(forced, None, 60.0)
-        assert sum(b > 20.0 for _, b in sol.stick_intervals[0]) >= 3  # it stops, often
-        want = T.exact_maxima(sol, 0, 20.0, 60.0)[0].size
+        # The stops in the window, by the side of the swing (it swings about x = 0):
+        # at F = 1 at both ends, at F = 2 at the top only.
+        tops, bottoms = 0, 0
+        for a, b in sol.stick_intervals[0]:
+            if 20.0 <= a and b < 60.0:
+                tops += sol.sample([a])[0, 0] > 0
+                bottoms += sol.sample([a])[0, 0] < 0
+        assert tops >= 3 and (bottoms >= 2 or f == 2.0)
+        times, values = T.exact_maxima(sol, 0, 20.0, 60.0)
+        assert times.size == tops  # no smooth top: every maximum is a stop
         ours = ds.sel(F=f).isel(oscillator=0)
-        assert int(ours.n_maxima) == want == 0, (f, int(ours.n_maxima))
-        assert int(ours.periodicity) == CODE["no_maxima"]
+        k = int(ours.n_maxima)
+        assert k == times.size, (f, k)
+        np.testing.assert_allclose(ours.maxima.values[:k], values, rtol=VALUE_RTOL)
+        np.testing.assert_allclose(ours.maxima_time.values[:k], times, atol=TIME_ATOL)
+        order, period = T.sequence_period(times, values, float(ours.amplitude), tolerance=TOLERANCE)
+        assert int(ours.period_order) == order
+        if order:
+            np.testing.assert_allclose(float(ours.period), period, atol=TIME_ATOL)
+    # At F = 1 the stops repeat with the forcing (period 4 pi s; the exact stops still
+    # drift toward it, 12.561 and 12.565 s apart), at F = 2 not yet.
+    one = ds.sel(F=1.0).isel(oscillator=0)
+    assert int(one.periodicity) == CODE["period_1"]
+    np.testing.assert_allclose(float(one.period), 4 * np.pi, rtol=1e-3)
+    assert int(ds.sel(F=2.0).isel(oscillator=0).periodicity) == CODE["aperiodic_regular"]

@@ -90,8 +90,9 @@ class MaximaIndicator(AbstractMonitoringIndicator):
     settles on the same cycle with a phase shift diverges without chaos), else
     ``chaotic`` when the twin test says so, else ``aperiodic_regular``; ``no_maxima``
     when ``x_i`` has no maximum in the window (an equilibrium, or a mass that never
-    turns back, or only through a stop: ``x_i'`` from ``+`` to 0, stuck, on a belt at
-    rest).
+    turns back). On a belt at rest a stop at the top of a swing (``x_i'`` from ``+`` to
+    0, stuck, then ``-``; Den Hartog's forced oscillator with stops) is a maximum, at the
+    time it stopped and the position it stuck at (``monitors.MaximaMonitor``).
 
     **Options:** ``max_maxima`` (static, default 32: the section's busiest point
     has 24 maxima in the 60 s window), ``max_order`` (static, default 10), ``cycles``

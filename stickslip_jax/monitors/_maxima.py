@@ -6,9 +6,15 @@ quadratic in the normalised time ``s``, crosses zero from ``+`` to ``-``: the
 *decreasing* root of the quadratic. A root at ``s = 1`` (a maximum exactly on a step
 boundary, ``x_i' = 0`` there) belongs to that step and a root at ``s = 0`` to none, so
 consecutive steps, which share the velocity at their common end, count it once. A stuck
-mass moves with the belt (``x_i' = v0``, the cubic is a line): it has no maximum unless
-the belt is at rest, and a plateau (slope identically zero) is none either; nor is the
-end of a step into stick at ``v0 >= 0`` (the mass goes on with the belt, not back).
+mass moves with the belt (``x_i' = v0``, the cubic is a line): no root inside a stick,
+nor at the end of a step into stick at ``v0 >= 0`` (the mass goes on with the belt).
+
+**A stop at the top of a swing.** On a belt at rest (``v0 = 0``) a mass that stops
+while moving forward, sticks, and leaves backwards (Den Hartog's forced oscillator with
+stops) turns at the stick's position, with ``x_i' = 0`` over the whole stick instead of
+an instant: that is a maximum, at the time it stopped and the position it stuck at. It
+is known once the mass leaves: a stop that leaves forward (a stop on the way up) is
+none, and one still stuck at ``t_end`` is not counted.
 """
 
 from __future__ import annotations
@@ -50,7 +56,8 @@ class MaximaMonitor(AbstractMonitor):
     ``(n, max_maxima)`` holding the latest ``max_maxima`` maxima of each oscillator
     (slot ``k mod max_maxima`` for the ``k``-th maximum; NaN where unfilled), and
     ``count``, ``(n,)``, the number of maxima found (more than ``max_maxima`` means the
-    earliest ones were overwritten: see :func:`chronological`).
+    earliest ones were overwritten: see :func:`chronological`); ``stop_pending``,
+    ``stop_value``, ``stop_time``, ``(n,)``: a stop at the top of a swing not yet left.
     """
 
     max_maxima: int = eqx.field(static=True)
@@ -59,7 +66,15 @@ class MaximaMonitor(AbstractMonitor):
         dtype = y0["q"].dtype
         n = y0["q"].shape[1] // 2
         nan = jnp.full((n, self.max_maxima), jnp.nan, dtype)
-        return {"values": nan, "times": nan, "count": jnp.zeros((n,), jnp.int32)}
+        # ``stop_*``: a stop at the top of a swing, a maximum if the mass leaves backwards.
+        return {
+            "values": nan,
+            "times": nan,
+            "count": jnp.zeros((n,), jnp.int32),
+            "stop_pending": jnp.zeros((n,), jnp.bool_),
+            "stop_value": jnp.zeros((n,), dtype),
+            "stop_time": jnp.zeros((n,), dtype),
+        }
 
     def update(self, acc, t0, t1, y0, y1_raw, y1, args):
         h = t1 - t0
@@ -71,10 +86,22 @@ class MaximaMonitor(AbstractMonitor):
         # with ``x_i' = v0 >= 0``: it does not turn back there. The end slope snapped to
         # ``v0 = 0`` put the root at ``s = 1`` or an ulp either side (a stop at the top
         # of a forced swing counted or not by rounding).
-        stopped = (y1["stuck"][0] > 0.5) & (args.system.belt_velocity() >= 0)
+        was_stuck, now_stuck = y0["stuck"][0] > 0.5, y1["stuck"][0] > 0.5
+        v_belt = args.system.belt_velocity()
+        stopped = now_stuck & (v_belt >= 0)
         found = found & (t0 >= args.t_window) & ~stopped
         value = hermite_value(x0, x1, u0, u1, h, s)
         time = t0 + s * h
+        # A stop at the top of a swing on a belt at rest (module docstring): pending from
+        # the step into stick (entered moving forward), a maximum when the step out of
+        # it ends moving backwards.
+        stop = (v_belt == 0) & ~was_stuck & now_stuck & (u0 > 0)
+        leave = was_stuck & ~now_stuck
+        turned = leave & acc["stop_pending"] & (u1 < 0) & (acc["stop_time"] >= args.t_window)
+        found = found | turned
+        value = jnp.where(turned, acc["stop_value"], value)
+        time = jnp.where(turned, acc["stop_time"], time)
+        pending = jnp.where(stop, True, acc["stop_pending"] & ~leave)
         count = acc["count"]
         slot = jnp.arange(self.max_maxima, dtype=jnp.int32)
         write = found[:, None] & (slot[None, :] == (count % self.max_maxima)[:, None])
@@ -82,6 +109,9 @@ class MaximaMonitor(AbstractMonitor):
             "values": jnp.where(write, value[:, None], acc["values"]),
             "times": jnp.where(write, time[:, None], acc["times"]),
             "count": count + found.astype(jnp.int32),
+            "stop_pending": pending,
+            "stop_value": jnp.where(stop, x1, acc["stop_value"]),
+            "stop_time": jnp.where(stop, t1, acc["stop_time"]),
         }
 
     def adjust_state(self, acc, t0, t1, y1, args):
