@@ -19,6 +19,7 @@ from .api import (
     Execution as Execution,
     amplitudes as amplitudes,
     classify_grid as classify_grid,
+    classify_points as classify_points,
     indicator_agreement as indicator_agreement,
     paper_axis as paper_axis,
     sensitivity_map as sensitivity_map,

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any
+
 import equinox as eqx
 import jax
 import numpy as np
@@ -41,8 +44,10 @@ from ._arguments import Execution, split_arguments, system_argument
 __all__ = [
     "PAPER_SECTION_T01",
     "PAPER_SECTION_T02",
+    "PreparedClassification",
     "classify_grid",
     "paper_axis",
+    "prepare_classification",
     "system_config",
     "system_structure",
 ]
@@ -95,6 +100,59 @@ def system_config(system: AbstractBeltSystem) -> dict:
         "system_template": " ".join(structure["template"].split()),  # one line
         "system_structure": structure,
     }
+
+
+@dataclasses.dataclass(frozen=True)
+class PreparedClassification:
+    """What a classification compiles and runs, resolved for one system and point count:
+    the protocol, the indicators, the chunk size, the :class:`~stickslip_jax.sweep.Sweep`,
+    the Dataset's variables and the configuration entries of the numerics."""
+
+    protocol: Any
+    indicators: tuple
+    chunk_size: int
+    sweep: Sweep
+    variables: list
+    config: dict
+
+
+def prepare_classification(
+    system: AbstractBeltSystem, n_points: int, prot, num, exe, indicators, *, store=None
+) -> PreparedClassification:
+    """Resolve a classification of ``n_points`` points of ``system`` (under
+    ``jax.enable_x64`` as the dtype asks): :func:`classify_grid` and
+    :func:`~stickslip_jax.classify_points` share it. A store resumes with its own chunk
+    size unless ``exe.chunk_size`` is given."""
+    dt = np.dtype(num.dtype)
+    keep_memory_maps()  # before compiling: far enough from the process's limit
+    rprot = resolve_protocol(prot, system, dt)
+    resolved = resolve_indicators(
+        indicators,
+        t_transient=prot.t_transient,
+        t_end=prot.t_end,
+        dtype=dt,
+        reserved=[v.name for v in CORE_VARIABLES],
+    )
+    rnum = resolve_numerics(num, resolved)
+    per_point = int(BYTES_PER_POINT * max(1.0, system.n / 2))
+    size = chunk_size_for(n_points, exe.chunk_size, exe.memory_budget, per_point)
+    if store is not None and exe.chunk_size is None:  # a store resumes with its own
+        size = resume_chunk_size(store, size)
+    sweep = Sweep(
+        classify_batch(rprot, rnum, queue=exe.queue),
+        (template_of(system), rprot, rnum),
+        size,
+        dt,
+    )
+    variables = [*CORE_VARIABLES, *(v for ind in resolved for v in ind.variables())]
+    config = {
+        **protocol_config(rprot, system.state_names()),
+        "chunk_size": size,
+        **num.config(),
+        **step_checks(system),
+        **indicators_config(resolved),
+    }
+    return PreparedClassification(rprot, resolved, size, sweep, variables, config)
 
 
 def classify_grid(
@@ -241,40 +299,23 @@ def classify_grid(
             "`client` runs the chunks on a Dask cluster whose workers write them into a "
             "Zarr store: give store='....zarr' as well."
         )
-    reserved = [v.name for v in CORE_VARIABLES]
-    keep_memory_maps()  # before compiling: far enough from the process's limit
-
     with jax.enable_x64(dt == np.float64):
-        rprot = resolve_protocol(prot, system, dt)
-        resolved = resolve_indicators(
-            indicators,
-            t_transient=prot.t_transient,
-            t_end=prot.t_end,
-            dtype=dt,
-            reserved=reserved,
+        prepared = prepare_classification(
+            system, grid.size, prot, num, exe, indicators, store=store
         )
-        rnum = resolve_numerics(num, resolved)
-        per_point = int(BYTES_PER_POINT * max(1.0, system.n / 2))
-        size = chunk_size_for(grid.size, exe.chunk_size, exe.memory_budget, per_point)
-        if store is not None and exe.chunk_size is None:  # a store resumes with its own
-            size = resume_chunk_size(store, size)
-        sweep = Sweep(
-            classify_batch(rprot, rnum, queue=exe.queue),
-            (template_of(system), rprot, rnum),
-            size,
-            dt,
+        rprot, resolved, size, sweep = (
+            prepared.protocol,
+            prepared.indicators,
+            prepared.chunk_size,
+            prepared.sweep,
         )
         bar = Progress(grid.size, enabled=progress, label="classify_grid")
-        variables = [*CORE_VARIABLES, *(v for ind in resolved for v in ind.variables())]
+        variables = prepared.variables
         config = {
             **system_config(system),
             **{f"param_{k}": v for k, v in grid.scalars.items()},
             "swept": ",".join(grid.axes) if grid.axes else "none",
-            **protocol_config(rprot, system.state_names()),
-            "chunk_size": size,
-            **num.config(),
-            **step_checks(system),
-            **indicators_config(resolved),
+            **prepared.config,
         }
         if store is None:
             outputs = run_chunks(sweep, grid.points, on_chunk=bar)

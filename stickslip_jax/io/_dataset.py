@@ -110,10 +110,22 @@ def parameter_coords(
     scalars: Mapping[str, float],
     metadata: Mapping[str, tuple[str, str]],
     n: int,
+    *,
+    along: Mapping[str, np.ndarray] | None = None,
 ) -> dict[str, xr.Variable]:
     """Dimension coordinates of the swept parameters, scalar coordinates of the fixed
-    ones (``metadata``: name -> (long_name, units)) and ``oscillator``."""
+    ones (``metadata``: name -> (long_name, units)) and ``oscillator``.
+
+    Points given one by one (``along``: the varied parameters' values): the single axis
+    is ``point`` (``0 .. N - 1``), and each varied parameter a coordinate along it."""
     coords: dict[str, xr.Variable] = {}
+    if along is not None:
+        (dim,) = axes
+        coords[dim] = xr.Variable(dim, axes[dim], {"long_name": "point index", "units": "1"})
+        for name, values in along.items():
+            long_name, units = metadata[name]
+            coords[name] = xr.Variable(dim, values, {"long_name": long_name, "units": units})
+        axes = {}
     for name, values in axes.items():
         long_name, units = metadata[name]
         coords[name] = xr.Variable(name, values, {"long_name": long_name, "units": units})
@@ -139,11 +151,12 @@ def build_dataset(
     *,
     n: int,
     title: str,
+    along: Mapping[str, np.ndarray] | None = None,
 ) -> xr.Dataset:
     """Assemble a classification Dataset from flat ``(N, ...)`` outputs.
 
     ``variables`` gives the CF layout of each output (in Dataset order); an output
-    without a variable raises a ``KeyError``.
+    without a variable raises a ``KeyError``. ``along``: see :func:`parameter_coords`.
     """
     dims = tuple(axes)
     shape = tuple(len(a) for a in axes.values())
@@ -160,6 +173,6 @@ def build_dataset(
         )
     return xr.Dataset(
         data_vars,
-        coords=parameter_coords(axes, scalars, metadata, n),
+        coords=parameter_coords(axes, scalars, metadata, n, along=along),
         attrs=global_attrs(title, config),
     )

@@ -25,7 +25,12 @@ from ._devices import (
     default_devices as default_devices,
     sharded_call as sharded_call,
 )
-from ._grid import Grid as Grid, make_grid as make_grid, template_of as template_of
+from ._grid import (
+    Grid as Grid,
+    make_grid as make_grid,
+    make_points as make_points,
+    template_of as template_of,
+)
 from ._passes import (
     CLASSIFY as CLASSIFY,
     CLASSIFY_QUEUED as CLASSIFY_QUEUED,

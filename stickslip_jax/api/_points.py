@@ -1,0 +1,106 @@
+"""``classify_points``: the paper's classification at parameter points given one by one."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import xarray as xr
+
+from ..io import build_dataset, grid_metadata
+from ..models import AbstractBeltSystem
+from ..numerics import Numerics, Protocol
+from ..sweep import Progress, make_points, run_chunks
+from ._arguments import Execution, split_arguments, system_argument
+from ._classify import prepare_classification, system_config
+
+__all__ = ["classify_points"]
+
+
+def classify_points(
+    system: AbstractBeltSystem | None = None,
+    /,
+    *,
+    protocol: Protocol | None = None,
+    numerics: Numerics | None = None,
+    execution: Execution | None = None,
+    indicators=("twin",),
+    progress: bool = False,
+    **parameters,
+) -> xr.Dataset:
+    r"""Classify chaotic/regular and stick-slip/slip-slip motion at scattered parameter
+    points: :func:`~stickslip_jax.classify_grid`'s method and results, with the points
+    given one by one instead of as the axes of a grid.
+
+    For a sample that is not a grid: points of a Latin hypercube, a refinement near a
+    boundary found on a coarse grid, the parameter sets of experiments. All points are
+    one batch, as a grid's are (one compilation for any number of points of a system's
+    structure; a point's result is the one a grid through it gives, bit for bit).
+
+    **Arguments:** as :func:`~stickslip_jax.classify_grid`'s (``system`` positional,
+    ``protocol``, ``numerics``, ``execution``, ``indicators``, ``progress``), except
+    that parameters given as 1-D arrays are *zipped*: they must have one length ``N``,
+    and point ``k`` takes the ``k``-th value of each (points may repeat); a scalar is
+    fixed at every point; the others keep the system's values. No store: a sweep to a
+    store, split between processes or run on a Dask cluster is a grid's
+    (``classify_grid``).
+
+    **Returns** an ``xarray.Dataset`` with the dimension ``point`` (``0 .. N - 1``) in
+    place of the grid's, each varied parameter a coordinate along ``point`` (select
+    with ``ds.where(ds.v0 > 1, drop=True)`` or ``ds.swap_dims(point="v0")`` where it
+    is unique), the fixed ones scalar coordinates, ``oscillator = 1..n``, and
+    ``classify_grid``'s variables and attributes (``swept`` lists the varied
+    parameters, ``layout`` is ``"points"``).
+
+    Example:
+
+    >>> import numpy as np, stickslip_jax as ss
+    >>> ds = ss.classify_points(v0=np.array([1.0, 2.5]), T01=np.array([30.0, 30.0]))
+    >>> ds.chaotic.sel(oscillator=1).values.tolist()
+    [1, 0]
+    """
+    for name in ("store", "client"):
+        if name in parameters:
+            raise TypeError(
+                f"classify_points has no store: `{name}` is classify_grid's (a sweep to a "
+                "store, split between processes or run on a Dask cluster is a grid's)."
+            )
+    system = system_argument(system, "classify_points")
+    values, options = split_arguments(
+        "classify_points",
+        system,
+        parameters,
+        {"protocol": protocol, "numerics": numerics, "execution": execution},
+    )
+    points = make_points(system, values)
+    if not isinstance(progress, bool):
+        raise ValueError(f"`progress` must be True or False, got {progress!r}.")
+    prot, num, exe = options["protocol"], options["numerics"], options["execution"]
+    if any(v is not None for v in (exe.process_index, exe.process_count, exe.wait)):
+        raise ValueError(
+            "`process_index`, `process_count` and `wait` split a sweep between processes "
+            "through a store, which classify_points has not: use classify_grid."
+        )
+    dt = np.dtype(num.dtype)
+    (size,) = (len(a) for a in points.axes.values())
+    with jax.enable_x64(dt == np.float64):
+        prepared = prepare_classification(system, size, prot, num, exe, indicators)
+        bar = Progress(size, enabled=progress, label="classify_points")
+        config = {
+            **system_config(system),
+            **{f"param_{k}": v for k, v in points.scalars.items()},
+            "swept": ",".join(points.varied) if points.varied else "none",
+            "layout": "points",
+            **prepared.config,
+        }
+        outputs = run_chunks(prepared.sweep, points.points, on_chunk=bar)
+    return build_dataset(
+        points.axes,
+        points.scalars,
+        grid_metadata(points),
+        outputs,
+        prepared.variables,
+        config,
+        n=system.n,
+        title="stickslip_jax classify_points",
+        along={name: points.points[name] for name in points.varied},
+    )

@@ -1,0 +1,91 @@
+"""``classify_points``: parameter points given one by one (zipped, not crossed).
+
+A point's results are a grid's through it, bit for bit; the grid's are checked against
+the exact event-driven solution elsewhere, and here a chain's regular point is checked
+against it directly."""
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import stickslip_jax as ss
+from stickslip_jax import models, testing as T
+
+
+def test_points_are_the_grids_results_bit_for_bit():
+    # Out of order, one point repeated, chaotic and regular points (Figs. 7 and 9).
+    v0 = np.array([2.5, 1.0, 3.0, 1.0, 2.5])
+    T01 = np.array([30.0, 30.0, 10.0, 30.0, 10.0])
+    ds = ss.classify_points(v0=v0, T01=T01, T02=19.62)
+    grid = ss.classify_grid(v0=np.array([1.0, 2.5, 3.0]), T01=np.array([10.0, 30.0]), T02=19.62)
+    assert dict(ds.sizes) == {"point": 5, "oscillator": 2}
+    np.testing.assert_array_equal(ds.v0.values, v0)
+    np.testing.assert_array_equal(ds.T01.values, T01)
+    for k in range(v0.size):
+        ours, want = ds.isel(point=k), grid.sel(v0=v0[k], T01=T01[k])
+        for name in grid.data_vars:
+            np.testing.assert_array_equal(ours[name].values, want[name].values, err_msg=name)
+    # The paper's Fig. 7 point chaotic, Fig. 9's regular (tests/test_chaos.py, exact).
+    chaotic = ds.chaotic.sel(oscillator=1).values
+    assert chaotic[1] == chaotic[3] == 1 and chaotic[0] == 0
+
+
+def test_a_chains_points_against_the_exact_solution():
+    """Two parameters of a 3-block chain varied together; a regular point's amplitudes
+    within the README's 1e-4 of the exact solution, the chaotic point chaotic."""
+    chain = models.SpringBlockChain(3, friction=models.InverseVelocity(static=1.0, delta=1.0))
+    ds = ss.classify_points(chain, v0=np.array([1.2, 0.2]), k_c=np.array([1.0, 1.0]))
+    assert (ds.status == 0).all()
+    regular = T.reference_indicators(models.with_parameters(chain, {"v0": 1.2, "k_c": 1.0}))
+    np.testing.assert_allclose(ds.amplitude.isel(point=0).values, regular["A"], rtol=1e-4)
+    np.testing.assert_array_equal(ds.stick_count.isel(point=0).values, regular["stick_count"])
+    assert not ds.chaotic.isel(point=0).any() and ds.chaotic.isel(point=1).all()
+
+
+def test_the_dataset_layout():
+    ds = ss.classify_points(v0=np.array([1.0, 2.5]), T01=30.0, indicators=("twin", "maxima"))
+    assert ds.point.dims == ("point",) and ds.point.values.tolist() == [0, 1]
+    assert ds.v0.dims == ("point",) and ds.T01.dims == ()
+    assert ds.maxima.dims == ("point", "oscillator", "maximum")
+    for name in ("point", "v0", "T01"):
+        assert {"long_name", "units"} <= set(ds[name].attrs), name
+    for name in ds.data_vars:
+        assert {"long_name", "units"} <= set(ds[name].attrs), name
+    assert ds.attrs["layout"] == "points" and ds.attrs["swept"] == "v0"
+    assert ds.attrs["title"] == "stickslip_jax classify_points"
+
+
+def test_netcdf_round_trip(tmp_path):
+    """Every attribute netCDF-safe: the Dataset writes and reads back."""
+    ds = ss.classify_points(v0=np.array([1.0, 2.5]), T01=np.array([30.0, 29.0]))
+    ds.to_netcdf(tmp_path / "points.nc")
+    back = xr.open_dataset(tmp_path / "points.nc")
+    np.testing.assert_array_equal(back.amplitude.values, ds.amplitude.values)
+    np.testing.assert_array_equal(back.T01.values, ds.T01.values)
+
+
+def test_no_recompilation_across_point_counts(passes_traced_once):
+    """Three point sets of 3, 5 and 6 points in chunks of 6, other values and another
+    varied parameter: each pass traced at most once (tests/test_batch.py's grids use
+    the same chunks and share the programs)."""
+    kw = {"chunk_size": 6, "T02": 19.62}
+    ss.classify_points(v0=np.array([1.0, 2.0, 3.0]), T01=np.array([10.0, 20.0, 25.0]), **kw)
+    ss.classify_points(v0=np.linspace(1.0, 3.0, 5), T01=30.0, **kw)
+    ss.classify_points(k2=np.linspace(5.0, 8.0, 6), v0=1.5, T01=30.0, **kw)
+
+
+def test_arguments_are_checked():
+    with pytest.raises(ValueError, match=r"one length, got \{'v0': 2, 'T01': 3\}"):
+        ss.classify_points(v0=np.array([1.0, 2.0]), T01=np.array([1.0, 2.0, 3.0]))
+    with pytest.raises(ValueError, match="unknown keyword argument"):
+        ss.classify_points(v1=np.array([1.0]))
+    with pytest.raises(ValueError, match="`v0` is empty"):
+        ss.classify_points(v0=np.array([]))
+    with pytest.raises(ValueError, match="scalar or a 1-D array"):
+        ss.classify_points(v0=np.ones((2, 2)))
+    with pytest.raises(TypeError, match="no store"):
+        ss.classify_points(v0=np.array([1.0]), store="x")
+    with pytest.raises(ValueError, match="use classify_grid"):
+        ss.classify_points(v0=np.array([1.0]), process_index=0, process_count=2)
+    with pytest.raises(ValueError, match="must be True or False"):
+        ss.classify_points(v0=np.array([1.0]), progress="yes")
