@@ -66,12 +66,13 @@ def test_netcdf_round_trip(tmp_path):
 
 def test_no_recompilation_across_point_counts(passes_traced_once):
     """Three point sets of 3, 5 and 6 points in chunks of 6, other values and another
-    varied parameter: each pass traced at most once (tests/test_batch.py's grids use
-    the same chunks and share the programs)."""
+    varied parameter, and a grid in the same chunks: each pass traced at most once
+    (point sets and grids share their programs)."""
     kw = {"chunk_size": 6, "T02": 19.62}
     ss.classify_points(v0=np.array([1.0, 2.0, 3.0]), T01=np.array([10.0, 20.0, 25.0]), **kw)
     ss.classify_points(v0=np.linspace(1.0, 3.0, 5), T01=30.0, **kw)
     ss.classify_points(k2=np.linspace(5.0, 8.0, 6), v0=1.5, T01=30.0, **kw)
+    ss.classify_grid(v0=np.array([1.0, 2.0]), T01=np.array([10.0, 20.0, 25.0]), **kw)
 
 
 def test_arguments_are_checked():

@@ -172,13 +172,19 @@ def test_other_laws_and_forcing_run_everywhere(tmp_path):
         friction=models.Stribeck(static=1.0, kinetic=0.5, v_s=0.2, viscous=0.05),
         forces=models.HarmonicForcing(F=0.1, Omega=1.3),
     )
-    kw = {"v0": np.array([0.3, 0.6]), "t_end": 60.0, "t_transient": 30.0}
-    ds = ss.classify_grid(forced, **kw, indicators=("twin", "orbit", "lyapunov", "zero_one"))
+    kw = {
+        "v0": np.array([0.3, 0.6]),
+        "t_end": 60.0,
+        "t_transient": 30.0,
+        "indicators": ("twin", "orbit", "lyapunov", "zero_one"),
+    }
+    ds = ss.classify_grid(forced, **kw)
     assert (ds.status == 0).all() and ds.sizes["oscillator"] == 1
     stored = ss.classify_grid(forced, **kw, store=tmp_path / "s")
-    np.testing.assert_array_equal(stored.amplitude.values, ss.classify_grid(forced, **kw).amplitude)
     combined = ss.combine_store(tmp_path / "s")
-    np.testing.assert_array_equal(combined.amplitude.values, stored.amplitude.values)
+    for name in ds.data_vars:
+        np.testing.assert_array_equal(stored[name].values, ds[name].values, err_msg=name)
+        np.testing.assert_array_equal(combined[name].values, ds[name].values, err_msg=name)
     assert combined.oscillator.values.tolist() == [1]
     tr = ss.simulate(forced, v0=0.3, t_end=10.0, dt_save=0.1)
     assert tr.position.shape == (1, 101)

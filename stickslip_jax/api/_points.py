@@ -33,8 +33,9 @@ def classify_points(
 
     For a sample that is not a grid: points of a Latin hypercube, a refinement near a
     boundary found on a coarse grid, the parameter sets of experiments. All points are
-    one batch, as a grid's are (one compilation for any number of points of a system's
-    structure; a point's result is the one a grid through it gives, bit for bit).
+    one batch, compiled as a grid of as many points is (point sets and grids of similar
+    sizes share their programs: ``tests/test_points.py``); a point's result is the one a
+    grid through it gives, bit for bit.
 
     **Arguments:** as :func:`~stickslip_jax.classify_grid`'s (``system`` positional,
     ``protocol``, ``numerics``, ``execution``, ``indicators``, ``progress``), except
