@@ -32,11 +32,13 @@ def test_points_are_the_grids_results_bit_for_bit():
 
 def test_a_chains_points_against_the_exact_solution():
     """Two parameters of a 3-block chain varied together; a regular point's amplitudes
-    within the README's 1e-4 of the exact solution, the chaotic point chaotic."""
+    within the README's 1e-4 of the exact solution, the chaotic point (tests/test_systems.py,
+    exact) chaotic."""
     chain = models.SpringBlockChain(3, friction=models.InverseVelocity(static=1.0, delta=1.0))
-    ds = ss.classify_points(chain, v0=np.array([1.2, 0.2]), k_c=np.array([1.0, 1.0]))
+    ds = ss.classify_points(chain, v0=np.array([1.2, 0.2]), k_c=np.array([1.2, 1.0]))
     assert (ds.status == 0).all()
-    regular = T.reference_indicators(models.with_parameters(chain, {"v0": 1.2, "k_c": 1.0}))
+    regular = T.reference_indicators(models.with_parameters(chain, {"v0": 1.2, "k_c": 1.2}))
+    assert not regular["chaotic"].any()
     np.testing.assert_allclose(ds.amplitude.isel(point=0).values, regular["A"], rtol=1e-4)
     np.testing.assert_array_equal(ds.stick_count.isel(point=0).values, regular["stick_count"])
     assert not ds.chaotic.isel(point=0).any() and ds.chaotic.isel(point=1).all()
