@@ -40,15 +40,7 @@ def chain(v0: float) -> models.SpringBlockChain:
 def exact_exponent(job: tuple[float, float]) -> float:
     """Benettin's estimate on the exact flow over ``duration`` s after 60 s [s-1]."""
     v0, duration = job
-    exact, y0 = T.exact_system(chain(v0))
-    y = np.asarray(T.solve_exact(exact, y0, 60.0).y_final)
-    d0, u, total = 1e-9, np.ones(y.size) / np.sqrt(y.size), 0.0
-    for _ in range(round(duration)):
-        a = T.solve_exact(exact, y, 1.0).y_final
-        diff = T.solve_exact(exact, y + d0 * u, 1.0).y_final - a
-        d = np.linalg.norm(diff)
-        total, u, y = total + np.log(d / d0), diff / d, a
-    return total / duration
+    return T.benettin_exponent(chain(v0), None, duration)
 
 
 def main() -> None:

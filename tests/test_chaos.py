@@ -303,20 +303,6 @@ def test_lyapunov_signs_agree_with_exact_reference(model):
     assert float(model[STRONG].lyapunov) > 1.5 * float(model[FIG7].lyapunov)
 
 
-def exact_benettin(point, total, segment=10.0, d0=1e-9):
-    """Benettin's method on the exact event-driven flow: after the 60 s transient, a
-    separation ``d0`` renormalised every ``segment`` seconds over ``total`` seconds."""
-    params = reference.Params(*point)
-    y = np.asarray(reference.solve_exact(params, reference.DEFAULT_Y0, 60.0).y_final)
-    u, logs = np.full(4, 0.5), 0.0
-    for _ in range(round(total / segment)):
-        a = reference.solve_exact(params, y, segment).y_final
-        diff = reference.solve_exact(params, y + d0 * u, segment).y_final - a
-        d = np.linalg.norm(diff)
-        logs, u, y = logs + np.log(d / d0), diff / d, a
-    return logs / total
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("point", [FIG7, STRONG])
 def test_lyapunov_values_against_exact_benettin(point):
@@ -327,7 +313,10 @@ def test_lyapunov_values_against_exact_benettin(point):
     ds = ss.classify_grid(
         v0=point[0], T01=point[1], T02=point[2], indicators=(ss.LyapunovExponent(time=1060.0),)
     )
-    np.testing.assert_allclose(float(ds.lyapunov), exact_benettin(point, 1000.0), rtol=0.3)
+    exact = reference.benettin_exponent(
+        reference.Params(*point), reference.DEFAULT_Y0, 1000.0, segment=10.0
+    )
+    np.testing.assert_allclose(float(ds.lyapunov), exact, rtol=0.3)
 
 
 def test_twin_and_orbit_verdicts_at_paper_points(model):

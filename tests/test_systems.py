@@ -129,21 +129,6 @@ def test_chain_lyapunov_separates_chaos_from_periodic_motion():
     assert abs(regular) < 0.01
 
 
-def _exact_benettin(system, duration, segment=1.0, d0=1e-9):
-    """Benettin's method on the exact event-driven flow: after the 60 s transient, a
-    separation ``d0`` along ``(1, ..., 1) / sqrt(2 n)`` renormalised every ``segment``
-    seconds over ``duration`` seconds [s-1]."""
-    exact, y0 = T.exact_system(system)
-    y = np.asarray(T.solve_exact(exact, y0, 60.0).y_final)
-    u, total = np.ones(y.size) / np.sqrt(y.size), 0.0
-    for _ in range(round(duration / segment)):
-        a = T.solve_exact(exact, y, segment).y_final
-        diff = T.solve_exact(exact, y + d0 * u, segment).y_final - a
-        d = np.linalg.norm(diff)
-        total, u, y = total + np.log(d / d0), diff / d, a
-    return total / duration
-
-
 @pytest.mark.slow
 def test_chain_lyapunov_against_the_exact_flow():
     """The 3-block chain's 200 s exponents on 40 belt speeds ``0.15 .. 0.21`` against
@@ -160,7 +145,9 @@ def test_chain_lyapunov_against_the_exact_flow():
     v0 = np.round(np.linspace(0.15, 0.21, 40), 6)
     ds = ss.classify_grid(_chain(3), v0=v0, indicators=(ss.LyapunovExponent(time=260.0),))
     assert (ds.lyapunov_status == 0).all()
-    exact = [_exact_benettin(models.with_parameters(_chain(3), {"v0": v}), 200.0) for v in v0]
+    exact = [
+        T.benettin_exponent(models.with_parameters(_chain(3), {"v0": v}), None, 200.0) for v in v0
+    ]
     ratio = float(ds.lyapunov.mean()) / np.mean(exact)
     assert abs(ratio - 1) < 0.1, ratio
 

@@ -42,6 +42,7 @@ from ._exact import (
     solve_exact as solve_exact,
 )
 from ._indicators import (
+    benettin_exponent as benettin_exponent,
     reference_indicators as reference_indicators,
     separation_growth as separation_growth,
     stick_class as stick_class,

@@ -1,5 +1,6 @@
-"""Exact versions of the paper's chaos and stick-slip indicators, and the separation of
-two nearby exact solutions (for Lyapunov-exponent checks)."""
+"""Exact versions of the paper's chaos and stick-slip indicators, the separation of two
+nearby exact solutions and Benettin's exponent on the exact flow (for Lyapunov-exponent
+checks)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from ._convert import resolve_system
 from ._exact import solve_exact
 
-__all__ = ["reference_indicators", "separation_growth", "stick_class"]
+__all__ = ["benettin_exponent", "reference_indicators", "separation_growth", "stick_class"]
 
 _COMPONENT = re.compile(r"([xv])([1-9][0-9]*)")
 
@@ -217,3 +218,38 @@ def separation_growth(
     if positions_only:
         diff = diff[:, 0::2]
     return np.sqrt(np.sum(diff * diff, axis=1))
+
+
+def benettin_exponent(
+    system: Any,
+    y0: ArrayLike | None,
+    duration: float,
+    *,
+    transient: float = 60.0,
+    segment: float = 1.0,
+    d0: float = 1e-9,
+) -> float:
+    """Benettin's largest Lyapunov exponent on the exact flow [1/time].
+
+    After ``transient``, a separation ``d0`` along ``(1, ..., 1) / sqrt(2 n)`` is
+    integrated with the nominal solution over ``segment`` at a time, its growth
+    ``log(d / d0)`` summed and the separation scaled back to ``d0`` along its new
+    direction, over ``duration`` in all.
+
+    Args:
+        system: An :class:`ExactSystem`, :class:`Params` or library model.
+        y0: Initial state (``None``: the system's default).
+        duration: Accumulation time after the transient.
+    """
+    s, default = resolve_system(system)
+    y0 = default if y0 is None else y0
+    if y0 is None:
+        raise ValueError("y0 is required for an ExactSystem")
+    y = np.asarray(solve_exact(s, y0, transient).y_final, dtype=float)
+    u, total = np.ones(y.size) / np.sqrt(y.size), 0.0
+    for _ in range(round(duration / segment)):
+        a = solve_exact(s, y, segment).y_final
+        diff = solve_exact(s, y + d0 * u, segment).y_final - a
+        d = np.linalg.norm(diff)
+        total, u, y = total + np.log(d / d0), diff / d, a
+    return total / duration
