@@ -56,8 +56,9 @@ class MaximaMonitor(AbstractMonitor):
     ``(n, max_maxima)`` holding the latest ``max_maxima`` maxima of each oscillator
     (slot ``k mod max_maxima`` for the ``k``-th maximum; NaN where unfilled), and
     ``count``, ``(n,)``, the number of maxima found (more than ``max_maxima`` means the
-    earliest ones were overwritten: see :func:`chronological`); ``stop_pending``,
-    ``stop_value``, ``stop_time``, ``(n,)``: a stop at the top of a swing not yet left.
+    earliest ones were overwritten: see :func:`chronological`); ``stop_value``,
+    ``stop_time``, ``(n,)``: a stop at the top of a swing not yet left (``stop_time``
+    NaN when there is none).
     """
 
     max_maxima: int = eqx.field(static=True)
@@ -71,9 +72,8 @@ class MaximaMonitor(AbstractMonitor):
             "values": nan,
             "times": nan,
             "count": jnp.zeros((n,), jnp.int32),
-            "stop_pending": jnp.zeros((n,), jnp.bool_),
             "stop_value": jnp.zeros((n,), dtype),
-            "stop_time": jnp.zeros((n,), dtype),
+            "stop_time": nan[:, 0],
         }
 
     def update(self, acc, t0, t1, y0, y1_raw, y1, args):
@@ -97,11 +97,11 @@ class MaximaMonitor(AbstractMonitor):
         # it ends moving backwards.
         stop = (v_belt == 0) & ~was_stuck & now_stuck & (u0 > 0)
         leave = was_stuck & ~now_stuck
-        turned = leave & acc["stop_pending"] & (u1 < 0) & (acc["stop_time"] >= args.t_window)
+        # (A NaN ``stop_time``, no stop pending, fails the comparison.)
+        turned = leave & (u1 < 0) & (acc["stop_time"] >= args.t_window)
         found = found | turned
         value = jnp.where(turned, acc["stop_value"], value)
         time = jnp.where(turned, acc["stop_time"], time)
-        pending = jnp.where(stop, True, acc["stop_pending"] & ~leave)
         count = acc["count"]
         slot = jnp.arange(self.max_maxima, dtype=jnp.int32)
         write = found[:, None] & (slot[None, :] == (count % self.max_maxima)[:, None])
@@ -109,9 +109,8 @@ class MaximaMonitor(AbstractMonitor):
             "values": jnp.where(write, value[:, None], acc["values"]),
             "times": jnp.where(write, time[:, None], acc["times"]),
             "count": count + found.astype(jnp.int32),
-            "stop_pending": pending,
             "stop_value": jnp.where(stop, x1, acc["stop_value"]),
-            "stop_time": jnp.where(stop, t1, acc["stop_time"]),
+            "stop_time": jnp.where(stop, t1, jnp.where(leave, jnp.nan, acc["stop_time"])),
         }
 
     def adjust_state(self, acc, t0, t1, y1, args):
