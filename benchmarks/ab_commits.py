@@ -34,6 +34,7 @@ Usage::
     python benchmarks/ab_commits.py --a HEAD~1 --b HEAD --repeats 5 \\
         --json benchmarks/build/ab_commits.json
     python benchmarks/ab_commits.py --quick                  # ~100 points, 1 round (smoke)
+    python benchmarks/ab_commits.py --a 880415a --b HEAD --indicators twin,maxima
 
 ``--quick``: a 10 x 11 sample of the section (``classify_grid(v0=..., T01=...,
 T02=19.62)``, 110 points, full protocol) and one round (unless ``--repeats`` is given);
@@ -60,6 +61,8 @@ WORKTREE = "WORKTREE"
 #: The arrays compared between the two commits (and saved by every measurement).
 COMPARED = ("amplitude", "chaotic")
 SAVED = (*COMPARED, "status", "n_steps")
+#: Also saved and compared when the run has them (``--indicators twin,maxima``).
+OPTIONAL = ("n_maxima", "maxima", "maxima_time", "periodicity")
 
 
 # --------------------------------------------------------------------------------------
@@ -79,9 +82,11 @@ def child(args) -> None:
     got = Path(ss.__file__).resolve()
     if expected not in got.parents:
         raise SystemExit(f"imported {got}, expected the package under {expected}")
-    kwargs = {
-        k: np.asarray(v) if isinstance(v, list) else v for k, v in json.loads(args.grid).items()
-    }
+    grid = json.loads(args.grid)
+    indicators = grid.pop("indicators", None)
+    kwargs = {k: np.asarray(v) if isinstance(v, list) else v for k, v in grid.items()}
+    if indicators:
+        kwargs["indicators"] = tuple(indicators)
 
     def call():
         return ss.classify_grid(**kwargs)
@@ -99,7 +104,7 @@ def child(args) -> None:
         dims=np.asarray(ds.amplitude.dims),
         v0=ds.v0.values,
         T01=ds.T01.values,
-        **{k: ds[k].values for k in SAVED},
+        **{k: ds[k].values for k in (*SAVED, *OPTIONAL) if k in ds},
     )
     print(
         json.dumps(
@@ -232,7 +237,7 @@ def compare(path_a: Path, path_b: Path) -> dict:
             and np.array_equal(a["T01"], b["T01"])
         )
     }
-    for k in (*COMPARED, "status", "n_steps"):
+    for k in (*COMPARED, "status", "n_steps", *(k for k in OPTIONAL if k in a.files)):
         x, y = a[k], b[k]
         same = x.shape == y.shape and np.array_equal(x, y, equal_nan=True)
         rec = {"identical": bool(same)}
@@ -272,6 +277,9 @@ def main(argv=None) -> int:
         "default, or off (STICKSLIP_JAX_COMPILATION_CACHE=off: every first call compiles)",
     )
     p.add_argument("--quick", action="store_true", help="110-point sample, 1 round (smoke)")
+    p.add_argument(
+        "--indicators", default=None, help="comma-separated indicators (default: the twin test)"
+    )
     p.add_argument("--cleanup", action="store_true", help="remove the worktrees at the end")
     p.add_argument("--json", default=None, help="write all results to this JSON file")
     # internal: the measurement subprocess
@@ -287,6 +295,8 @@ def main(argv=None) -> int:
         args.repeats = 1 if args.quick else 3
     devices = args.devices or C.usable_cores()
     grid = quick_grid() if args.quick else {}
+    if args.indicators:
+        grid["indicators"] = args.indicators.split(",")
 
     checkouts = {"A": prepare(args.a), "B": prepare(args.b)}
     if checkouts["A"]["path"] == checkouts["B"]["path"]:
@@ -302,6 +312,7 @@ def main(argv=None) -> int:
         "grid": "quick 10 x 11 sample of the section (110 points), full protocol"
         if args.quick
         else "classify_grid(): the section T02=19.62, v0=0.1..4.0 x T01=0..50 (2040 points)",
+        "indicators": args.indicators or "twin",
         "rounds": args.repeats,
         "steady_calls_per_measurement": args.steady,
         "compilation_cache": args.cache,
@@ -426,7 +437,7 @@ def main(argv=None) -> int:
                 *[
                     [f"`{k}` identical A vs B (not required)", "yes" if rec["identical"] else "no"]
                     for k, rec in agreement.items()
-                    if k in ("status", "n_steps")
+                    if k in ("status", "n_steps", *OPTIONAL)
                 ],
                 [
                     "each commit's arrays identical over its rounds",
