@@ -30,6 +30,21 @@ def test_points_are_the_grids_results_bit_for_bit():
     assert chaotic[1] == chaotic[3] == 1 and chaotic[0] == 0
 
 
+def test_a_single_mass_at_points_is_its_grid():
+    """One mass (Coulomb friction), two parameters zipped: each point as the grid's."""
+    mass = models.SingleMassBelt(friction=models.Coulomb(static=1.0, kinetic=0.4))
+    v0, k = np.array([0.3, 0.1, 0.3]), np.array([2.0, 1.0, 1.0])
+    ds = ss.classify_points(mass, v0=v0, k=k, t_end=60.0, t_transient=30.0)
+    grid = ss.classify_grid(
+        mass, v0=np.array([0.1, 0.3]), k=np.array([1.0, 2.0]), t_end=60.0, t_transient=30.0
+    )
+    assert dict(ds.sizes) == {"point": 3, "oscillator": 1}
+    for j in range(v0.size):
+        ours, want = ds.isel(point=j), grid.sel(v0=v0[j], k=k[j])
+        for name in grid.data_vars:
+            np.testing.assert_array_equal(ours[name].values, want[name].values, err_msg=name)
+
+
 def test_a_chains_points_against_the_exact_solution():
     """Two parameters of a 3-block chain varied together; a regular point's amplitudes
     within the README's 1e-4 of the exact solution, the chaotic point (tests/test_systems.py,
