@@ -12,6 +12,7 @@ the forcing period.
 from __future__ import annotations
 
 import math
+import warnings
 from typing import ClassVar
 
 import diffrax
@@ -82,6 +83,73 @@ def test_time_scales_of_the_systems():
     # A time scale that is not positive is refused before anything is traced.
     with pytest.raises(ValueError, match=r"time_scale\(\) must be positive"):
         ss.simulate(_forced(force=UsersForcing(Omega=-1.0)), ts=[0.0, 1.0])
+
+
+def test_a_time_dependent_force_without_a_time_scale_is_warned_about_once():
+    """A user's forcing that declares no period gets no step cap (a stuck mass can step
+    over its break-aways): its class is warned about when its first instance is made.
+    The built-in forces and systems, and classes that declare either a time scale or
+    no explicit time dependence, are not."""
+
+    class Undeclared(models.AbstractForce):
+        parameter_info: ClassVar = {"F": models.ParameterInfo("amplitude", "N")}
+        F: float = 1.0
+
+        def __call__(self, t, x, v):
+            return self.F * jnp.cos(20.0 * t) * jnp.ones_like(x)
+
+    with pytest.warns(models.TimeScaleWarning, match=r"Undeclared .* declares no time_scale"):
+        force = Undeclared()
+    assert numerics.max_step(_forced(force=force), jnp.float64) is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Undeclared(F=2.0)  # once per class
+        models.TwoMassBelt(), models.SpringBlockChain(2, forces=models.CubicSpring())
+        models.BeltSystem(np.eye(2), forces=models.HarmonicForcing()), _forced()
+
+        class Ramp(Undeclared):
+            def time_scale(self):
+                return None
+
+        class StateOnly(Undeclared):
+            explicit_time: ClassVar[bool] = False
+
+        Ramp(), StateOnly()
+
+    class Own(models.AbstractBeltSystem):
+        parameter_info: ClassVar = {"v0": models.ParameterInfo("belt velocity", "m s-1")}
+        v0: float = 0.5
+        n = 1
+
+        def belt_velocity(self):
+            return jnp.asarray(self.v0)
+
+        def masses(self):
+            return jnp.ones((1,))
+
+        def applied_forces(self, t, x, v):
+            return -x
+
+        def friction(self):
+            return LAW
+
+        def initial_state(self):
+            return (0.0, 0.0)
+
+    with pytest.warns(models.TimeScaleWarning, match=r"Own .* explicit_time_dependence\(\)"):
+        Own()
+
+    class Autonomous(Own):
+        def explicit_time_dependence(self):
+            return False
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Autonomous()
+    # No built-in class was ever warned about, in this process (any test before).
+    warned = {cls.__name__ for cls in models._time_scale._WARNED}
+    assert warned >= {"Undeclared", "Own"}
+    assert not warned & {name for name in dir(models) if isinstance(getattr(models, name), type)}
 
 
 class UsersForcing(models.AbstractForce):

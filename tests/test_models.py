@@ -193,6 +193,9 @@ class _Pendulums(models.AbstractBeltSystem):
     def applied_forces(self, t, x, v):
         return -self.k * x
 
+    def explicit_time_dependence(self):
+        return False
+
     def friction(self):
         return self.law
 

@@ -46,6 +46,9 @@ class _Poison(models.AbstractForce):
     def __call__(self, t, x, v):
         return jnp.where(t > self.t_bad, jnp.nan, 0.0) * jnp.ones_like(x)
 
+    def time_scale(self):
+        return None  # a switch at t_bad, not a pulse
+
 
 def test_every_status_flag():
     assert ss.STATUS_MEANINGS == ("ok", "max_steps_reached", "nonfinite", "escaped", "solver_error")

@@ -182,6 +182,7 @@ class _RootSpring(AbstractForce):
     """A user's force defined only for ``x > -0.3`` (NaN below), zero at ``r = 0``."""
 
     parameter_info: ClassVar = {"r": ParameterInfo("root stiffness", "N m-1/2")}
+    explicit_time: ClassVar[bool] = False
     r: float = 0.0
 
     def __call__(self, t, x, v):

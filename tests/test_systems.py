@@ -19,7 +19,7 @@ def _chain(n):
     return models.SpringBlockChain(n, friction=CHAIN_LAW)
 
 
-@pytest.mark.parametrize("v0", [0.1, 0.3, 0.8])
+@pytest.mark.parametrize("v0", [0.1, pytest.param(0.3, marks=pytest.mark.slow), 0.8])
 def test_coulomb_single_mass_limit_cycle(v0):
     """The analytic stick-slip cycle (static 1 > kinetic 0.4): amplitude, stick time and
     period within 1e-4, at three belt speeds."""
@@ -274,6 +274,7 @@ def test_stribeck_sensitivity_against_exact_differences():
         )
 
 
+@pytest.mark.slow  # 28 s; the paper's system has the same check by default (test_gradients.py)
 def test_chain_sensitivity_map_flags_chaos():
     ds = ss.sensitivity_map(system=_chain(3), v0=np.array([0.2, 1.6]), wrt="k_c")
     assert dict(ds.sizes) == {"v0": 2, "oscillator": 3}

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..models import AbstractBeltSystem, TwoMassBelt
-from ..models._base import check_shapes
+from ..models._checks import check_shapes
 from ..models._parameters import check_parameter_values, is_concrete
 from ..numerics import Numerics, Protocol, is_real_number
 
@@ -112,7 +112,7 @@ _CLASSES = {"protocol": Protocol, "numerics": Numerics, "execution": Execution}
 
 def system_argument(system, function: str, *, positional: bool = True) -> AbstractBeltSystem:
     """The system argument: ``None`` is the paper's; anything else must be a system
-    whose methods return the shapes the solvers expect (:func:`models._base.check_shapes`).
+    whose methods return the shapes the solvers expect (:func:`models._checks.check_shapes`).
     ``positional``: whether ``function`` takes it first and positionally (for the
     message)."""
     if system is None:

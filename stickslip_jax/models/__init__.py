@@ -33,3 +33,4 @@ from ._systems import (
     SpringBlockChain as SpringBlockChain,
     TwoMassBelt as TwoMassBelt,
 )
+from ._time_scale import TimeScaleWarning as TimeScaleWarning

@@ -24,15 +24,15 @@ from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import jax.tree_util as jtu
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._parameters import Parameter, ParameterInfo, check_fields, is_concrete
+from ._time_scale import declares, warn_without_time_scale
 
-__all__ = ["AbstractBeltSystem", "AbstractForce", "AbstractFriction", "check_shapes", "per_mass"]
+__all__ = ["AbstractBeltSystem", "AbstractForce", "AbstractFriction", "per_mass"]
 
 
 class AbstractFriction(eqx.Module):
@@ -103,6 +103,8 @@ class AbstractForce(eqx.Module):
 
     def __check_init__(self):
         check_fields(self, self.parameter_info)
+        if type(self).explicit_time and not declares(type(self), AbstractForce, "time_scale"):
+            warn_without_time_scale(self, AbstractForce, "explicit_time: ClassVar[bool] = False")
 
     @abc.abstractmethod
     def __call__(
@@ -122,7 +124,9 @@ class AbstractForce(eqx.Module):
         (:data:`stickslip_jax.numerics.STEPS_PER_TIME_SCALE`) and look for a break-away
         at 7 interior times of each and between them, so a forcing with a time scale
         is resolved; declare it for a periodic or pulsed force of your own (a
-        monotone force, a ramp, needs none).
+        monotone force, a ramp, needs none: return ``None``). A force class with
+        ``explicit_time`` that defines no ``time_scale`` gets a
+        :class:`TimeScaleWarning` when its first instance is made.
         """
         return None
 
@@ -166,6 +170,10 @@ class AbstractBeltSystem(eqx.Module):
 
     def __check_init__(self):
         check_fields(self, self.parameter_info)
+        if not declares(type(self), AbstractBeltSystem, "explicit_time_dependence", "time_scale"):
+            warn_without_time_scale(
+                self, AbstractBeltSystem, "explicit_time_dependence() returning False"
+            )
 
     # -- what a subclass defines --------------------------------------------------------
 
@@ -207,7 +215,9 @@ class AbstractBeltSystem(eqx.Module):
         :meth:`AbstractForce.time_scale`), or ``None`` (the default: none, or not
         known). The solvers' steps are at most ``time_scale / 8``. The built-in systems
         give the shortest of their extra forces'; a system of your own whose
-        :meth:`applied_forces` include a periodic forcing returns its period."""
+        :meth:`applied_forces` include a periodic forcing returns its period. A system
+        class that defines neither this nor :meth:`explicit_time_dependence` gets a
+        :class:`TimeScaleWarning` when its first instance is made."""
         return None
 
     # -- derived (the same for every system) --------------------------------------------
@@ -323,85 +333,3 @@ class AbstractBeltSystem(eqx.Module):
             for k, v in parameter_values(self).items()
         }
         return {"class": type(self).__name__, "n": int(self.n), "parameters": values}
-
-
-def check_shapes(system: AbstractBeltSystem) -> None:
-    """Check, before anything is traced, that ``system``'s methods return what the
-    solvers expect: ``n`` a positive int; ``belt_velocity()`` a scalar; ``masses()``
-    and ``applied_forces(t, x, x')`` arrays of shape ``(n,)``; ``friction()`` one
-    :class:`AbstractFriction` or a tuple of ``n``; ``initial_state()`` ``2 n`` numbers;
-    ``time_scale()`` positive or ``None``.
-
-    A wrong shape would otherwise be broadcast silently (one force for every mass) or
-    fail deep inside JAX. Raises ``TypeError`` or ``ValueError`` naming the method."""
-    owner = type(system).__name__
-    n = system.n
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise TypeError(f"{owner}.n must be a positive int (the number of masses), got {n!r}.")
-    laws = system.friction()
-    if isinstance(laws, tuple):
-        bad = [law for law in laws if not isinstance(law, AbstractFriction)]
-        if bad or len(laws) != n:
-            raise TypeError(
-                f"{owner}.friction() must return one models.AbstractFriction or a tuple of "
-                f"n = {n} of them, got a tuple of {len(laws)}"
-                + (f" holding {bad[0]!r}" if bad else "")
-                + "."
-            )
-    elif not isinstance(laws, AbstractFriction):
-        raise TypeError(
-            f"{owner}.friction() must return one models.AbstractFriction or a tuple of "
-            f"n = {n} of them, got {laws!r}."
-        )
-    y0 = system.initial_state()
-    if np.shape(y0) != (2 * n,):
-        raise ValueError(
-            f"{owner}.initial_state() must give 2 n = {2 * n} numbers, got shape {np.shape(y0)}."
-        )
-    zeros = jnp.zeros((n,), jnp.asarray(0.0).dtype)
-
-    def shape_of(method: str, *args) -> tuple[int, ...]:
-        out = jax.eval_shape(lambda: getattr(system, method)(*args))
-        if not isinstance(out, jax.ShapeDtypeStruct):
-            raise TypeError(
-                f"{owner}.{method}() must return one array, got {jtu.tree_structure(out)}; "
-                "wrap a list of values in jnp.stack or jnp.array."
-            )
-        return out.shape
-
-    for method, args, want in (
-        ("belt_velocity", (), ()),
-        ("masses", (), (n,)),
-        ("applied_forces", (zeros[0], zeros, zeros), (n,)),
-        ("friction_forces", (zeros, zeros), (n,)),
-    ):
-        got = shape_of(method, *args)
-        if got != want:
-            raise ValueError(
-                f"{owner}.{method}() must return shape {want} (n = {n} masses), got shape {got}."
-            )
-    for law in laws if isinstance(laws, tuple) else (laws,):
-        _check_continuity(law)
-    scale = system.time_scale()
-    if scale is not None and is_concrete(scale) and not np.all(np.asarray(scale) > 0):
-        raise ValueError(
-            f"{owner}.time_scale() must be positive [s] (a forcing's period; infinite for "
-            f"none) or None, got {scale!r}."
-        )
-
-
-def _check_continuity(law: AbstractFriction) -> None:
-    """A law declaring ``continuous_at_breakaway`` must have ``F_s = T(0+, 1)`` (at its
-    concrete values; a traced law is not checked)."""
-    if not type(law).continuous_at_breakaway:
-        return
-    limit, at_zero = law.static_limit(), law(jnp.zeros(()), jnp.ones(()))
-    if not (is_concrete(limit) and is_concrete(at_zero)):
-        return
-    limit, at_zero = np.asarray(limit, np.float64), np.asarray(at_zero, np.float64)
-    if np.any(np.abs(limit - at_zero) > 1e-9 * np.maximum(1.0, np.abs(limit))):
-        raise ValueError(
-            f"{type(law).__name__} declares continuous_at_breakaway = True, but its "
-            f"static_limit() {limit} differs from T(0+, s=1) = {at_zero}: remove the "
-            "declaration (the default False is right for any law)."
-        )
