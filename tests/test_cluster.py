@@ -131,3 +131,21 @@ def test_two_stores_of_one_configuration_on_one_client(tmp_path, reference, monk
         thread.join(timeout=120)
     same(b, reference)
     same(result["a"], reference)
+
+
+def test_points_on_a_cluster(tmp_path):
+    """``classify_points`` on a Dask client: its Zarr store of points (dimension
+    ``point``) holds the local run's Dataset, bit for bit."""
+    v0 = np.array([3.0, 1.0, 2.5, 1.0, 3.5])
+    T01 = np.array([10.0, 30.0, 30.0, 30.0, 10.0])
+    kw = {k: KW[k] for k in ("T02", "t_end", "t_transient", "chunk_size")}
+    local = ss.classify_points(v0=v0, T01=T01, **kw)
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+        ) as lc,
+        distributed.Client(lc) as client,
+    ):
+        ds = ss.classify_points(v0=v0, T01=T01, **kw, store=tmp_path / "p.zarr", client=client)
+    same(ds, local)
+    assert ss.store_status(tmp_path / "p.zarr").complete

@@ -4,6 +4,9 @@ A point's results are a grid's through it, bit for bit; the grid's are checked a
 the exact event-driven solution elsewhere, and here a chain's regular point is checked
 against it directly."""
 
+import logging
+import re
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -101,9 +104,96 @@ def test_arguments_are_checked():
         ss.classify_points(v0=np.array([]))
     with pytest.raises(ValueError, match="scalar or a 1-D array"):
         ss.classify_points(v0=np.ones((2, 2)))
-    with pytest.raises(TypeError, match="no store"):
-        ss.classify_points(v0=np.array([1.0]), store="x")
-    with pytest.raises(ValueError, match="use classify_grid"):
+    with pytest.raises(ValueError, match="give `store=` as well"):
         ss.classify_points(v0=np.array([1.0]), process_index=0, process_count=2)
+    with pytest.raises(ValueError, match="Zarr store"):
+        ss.classify_points(v0=np.array([1.0]), client=object())
     with pytest.raises(ValueError, match="must be True or False"):
         ss.classify_points(v0=np.array([1.0]), progress="yes")
+
+
+#: Points in chunks of 6 (as the trace test above: the same programs).
+STORE_KW = {"chunk_size": 6, "T02": 19.62}
+
+
+def _sample() -> tuple[np.ndarray, np.ndarray]:
+    """13 points (3 chunks of at most 6) of the paper's section, one repeated."""
+    rng = np.random.default_rng(2005)
+    v0 = np.round(rng.uniform(0.5, 3.5, 13), 2)
+    T01 = np.round(rng.uniform(5.0, 40.0, 13), 1)
+    v0[7], T01[7] = v0[2], T01[2]
+    return v0, T01
+
+
+def _same(a: xr.Dataset, b: xr.Dataset) -> None:
+    """Identical values, dtypes, coordinates and attributes, except ``history``."""
+    a, b = a.copy(), b.copy()
+    a.attrs.pop("history")
+    b.attrs.pop("history")
+    xr.testing.assert_identical(a, b)
+    assert {k: v.dtype for k, v in a.variables.items()} == {
+        k: v.dtype for k, v in b.variables.items()
+    }
+
+
+def _computed(text: str) -> int:
+    found = re.findall(r"(\d+) chunk\(s\) computed in this call", text)
+    assert found, text
+    return int(found[-1])
+
+
+@pytest.mark.parametrize("kind", ["folder", "zarr"])
+def test_a_store_of_points_resumes_and_refuses_other_points(tmp_path, caplog, kind):
+    """A store of points (a netCDF folder or Zarr): split between two processes, then
+    completed by a plain call that computes only the missing chunk, it holds the call
+    without a store's Dataset bit for bit, and so does the store read alone
+    (``combine_store``). The points are part of its configuration: the same values in
+    another order, or a grid, are refused."""
+    caplog.set_level(logging.INFO, logger="stickslip_jax")
+    v0, T01 = _sample()
+    plain = ss.classify_points(v0=v0, T01=T01, **STORE_KW)
+    path = tmp_path / ("points.zarr" if kind == "zarr" else "points")
+    with pytest.raises(
+        ss.StoreIncompleteError, match=r"other processes.*call classify_points with process_count=1"
+    ):
+        ss.classify_points(
+            v0=v0, T01=T01, store=path, process_index=0, process_count=2, wait=0, **STORE_KW
+        )
+    assert ss.store_status(path).missing == (1,)
+    caplog.clear()
+    _same(ss.classify_points(v0=v0, T01=T01, store=path, **STORE_KW), plain)
+    assert _computed(caplog.text) == 1
+    caplog.clear()
+    _same(ss.classify_points(v0=v0, T01=T01, store=path, **STORE_KW), plain)
+    assert _computed(caplog.text) == 0
+    _same(ss.combine_store(path), plain)
+    if kind == "zarr":  # laid out as the Dataset: the point dimension, v0 along it
+        with xr.open_zarr(path) as lazy:
+            assert lazy.amplitude.dims == ("point", "oscillator")
+            assert lazy.v0.dims == ("point",) and lazy.point.dtype == np.int64
+            np.testing.assert_array_equal(lazy.v0.values, v0)
+            np.testing.assert_array_equal(lazy.amplitude.values, plain.amplitude.values)
+    with pytest.raises(ss.StoreError, match=r"grid\.points\.v0"):
+        ss.classify_points(v0=v0[::-1], T01=T01[::-1], store=path, **STORE_KW)
+    with pytest.raises(ss.StoreError, match="different configuration"):
+        ss.classify_grid(v0=np.arange(1.0, 14.0), T01=30.0, store=path, **STORE_KW)
+    _same(ss.combine_store(path), plain)  # untouched
+
+
+def test_a_store_of_points_is_checked_chunk_by_chunk(tmp_path):
+    """A chunk file of a netCDF-folder store of points records the points' parameter
+    values; when the store is resumed, one whose values are not the store's is refused,
+    not used."""
+    v0, T01 = _sample()
+    path = tmp_path / "points"
+    ss.classify_points(v0=v0, T01=T01, store=path, **STORE_KW)
+    chunk = sorted(path.glob("chunk-*.nc"))[0]
+    with xr.open_dataset(chunk) as ds:
+        np.testing.assert_array_equal(ds.v0.values, v0[:6])
+        np.testing.assert_array_equal(ds.T01.values, T01[:6])
+        edited = ds.load()
+    edited["v0"] = edited.v0 + 1.0
+    chunk.unlink()
+    edited.to_netcdf(chunk)
+    with pytest.raises(ss.StoreError, match="'v0' values are not the grid's"):
+        ss.classify_points(v0=v0, T01=T01, store=path, **STORE_KW)

@@ -45,6 +45,8 @@ __all__ = [
     "PAPER_SECTION_T01",
     "PAPER_SECTION_T02",
     "PreparedClassification",
+    "check_store_arguments",
+    "classification_outputs",
     "classify_grid",
     "paper_axis",
     "prepare_classification",
@@ -153,6 +155,69 @@ def prepare_classification(
         **indicators_config(resolved),
     }
     return PreparedClassification(rprot, resolved, size, sweep, variables, config)
+
+
+def check_store_arguments(exe, store, client) -> None:
+    """The process split and the Dask client need a store (plain Python, before any
+    work)."""
+    if store is None and any(
+        v is not None for v in (exe.process_index, exe.process_count, exe.wait)
+    ):
+        raise ValueError(
+            "`process_index`, `process_count` and `wait` split a sweep between "
+            "processes through a store; give `store=` as well."
+        )
+    if client is not None and store is None:
+        raise ValueError(
+            "`client` runs the chunks on a Dask cluster whose workers write them into a "
+            "Zarr store: give store='....zarr' as well."
+        )
+
+
+def classification_outputs(
+    prepared: PreparedClassification,
+    system: AbstractBeltSystem,
+    grid,
+    num,
+    exe,
+    config: dict,
+    function: str,
+    store,
+    client,
+    bar,
+) -> dict:
+    """The flat outputs of a prepared classification over ``grid`` (a grid or points,
+    :mod:`stickslip_jax.sweep`): computed in this process, or through ``store``
+    (resumed, split between processes, or run by ``client``'s Dask workers), whose
+    configuration names ``function`` and holds ``config``, the Dataset's attributes."""
+    if store is None:
+        return run_chunks(prepared.sweep, grid.points, on_chunk=bar)
+    numerics = {**num.config(), **step_checks(system), "solver_repr": repr(num.solver)}
+    return run_with_store(
+        prepared.sweep,
+        grid,
+        store_config(
+            function=function,
+            system=system_structure(system),
+            grid=grid,
+            protocol=protocol_config(prepared.protocol, system.state_names()),
+            numerics=numerics,
+            indicators=indicators_config(prepared.indicators),
+            chunk_size=prepared.chunk_size,
+            dataset={
+                "title": f"stickslip_jax {function}",
+                "parameters": grid_metadata(grid),
+                "variables": [variable_to_json(v) for v in prepared.variables],
+                "attrs": config,
+            },
+        ),
+        store,
+        on_chunk=bar,
+        process_index=exe.process_index,
+        process_count=exe.process_count,
+        wait=exe.wait,
+        client=client,
+    )
 
 
 def classify_grid(
@@ -287,75 +352,28 @@ def classify_grid(
         raise ValueError(f"`progress` must be True or False, got {progress!r}.")
     prot, num, exe = options["protocol"], options["numerics"], options["execution"]
     dt = np.dtype(num.dtype)
-    if store is None and any(
-        v is not None for v in (exe.process_index, exe.process_count, exe.wait)
-    ):
-        raise ValueError(
-            "`process_index`, `process_count` and `wait` split a sweep between "
-            "processes through a store; give `store=` as well."
-        )
-    if client is not None and store is None:
-        raise ValueError(
-            "`client` runs the chunks on a Dask cluster whose workers write them into a "
-            "Zarr store: give store='....zarr' as well."
-        )
+    check_store_arguments(exe, store, client)
     with jax.enable_x64(dt == np.float64):
         prepared = prepare_classification(
             system, grid.size, prot, num, exe, indicators, store=store
         )
-        rprot, resolved, size, sweep = (
-            prepared.protocol,
-            prepared.indicators,
-            prepared.chunk_size,
-            prepared.sweep,
-        )
         bar = Progress(grid.size, enabled=progress, label="classify_grid")
-        variables = prepared.variables
         config = {
             **system_config(system),
             **{f"param_{k}": v for k, v in grid.scalars.items()},
             "swept": ",".join(grid.axes) if grid.axes else "none",
             **prepared.config,
         }
-        if store is None:
-            outputs = run_chunks(sweep, grid.points, on_chunk=bar)
-        else:
-            outputs = run_with_store(
-                sweep,
-                grid,
-                store_config(
-                    function="classify_grid",
-                    system=system_structure(system),
-                    grid=grid,
-                    protocol=protocol_config(rprot, system.state_names()),
-                    numerics={
-                        **num.config(),
-                        **step_checks(system),
-                        "solver_repr": repr(num.solver),
-                    },
-                    indicators=indicators_config(resolved),
-                    chunk_size=size,
-                    dataset={
-                        "title": "stickslip_jax classify_grid",
-                        "parameters": grid_metadata(grid),
-                        "variables": [variable_to_json(v) for v in variables],
-                        "attrs": config,
-                    },
-                ),
-                store,
-                on_chunk=bar,
-                process_index=exe.process_index,
-                process_count=exe.process_count,
-                wait=exe.wait,
-                client=client,
-            )
+        outputs = classification_outputs(
+            prepared, system, grid, num, exe, config, "classify_grid", store, client, bar
+        )
 
     return build_dataset(
         grid.axes,
         grid.scalars,
         grid_metadata(grid),
         outputs,
-        variables,
+        prepared.variables,
         config,
         n=system.n,
         title="stickslip_jax classify_grid",

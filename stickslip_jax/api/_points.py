@@ -9,9 +9,14 @@ import xarray as xr
 from ..io import build_dataset, grid_metadata
 from ..models import AbstractBeltSystem
 from ..numerics import Numerics, Protocol
-from ..sweep import Progress, make_points, run_chunks
+from ..sweep import Progress, make_points
 from ._arguments import Execution, split_arguments, system_argument
-from ._classify import prepare_classification, system_config
+from ._classify import (
+    check_store_arguments,
+    classification_outputs,
+    prepare_classification,
+    system_config,
+)
 
 __all__ = ["classify_points"]
 
@@ -25,6 +30,8 @@ def classify_points(
     execution: Execution | None = None,
     indicators=("twin",),
     progress: bool = False,
+    store=None,
+    client=None,
     **parameters,
 ) -> xr.Dataset:
     r"""Classify chaotic/regular and stick-slip/slip-slip motion at scattered parameter
@@ -38,12 +45,16 @@ def classify_points(
     grid through it gives, bit for bit.
 
     **Arguments:** as :func:`~stickslip_jax.classify_grid`'s (``system`` positional,
-    ``protocol``, ``numerics``, ``execution``, ``indicators``, ``progress``), except
-    that parameters given as 1-D arrays are *zipped*: they must have one length ``N``,
-    and point ``k`` takes the ``k``-th value of each (points may repeat); a scalar is
-    fixed at every point; the others keep the system's values. No store: a sweep to a
-    store, split between processes or run on a Dask cluster is a grid's
-    (``classify_grid``).
+    ``protocol``, ``numerics``, ``execution``, ``indicators``, ``progress``, ``store``,
+    ``client``), except that parameters given as 1-D arrays are *zipped*: they must have
+    one length ``N``, and point ``k`` takes the ``k``-th value of each (points may
+    repeat); a scalar is fixed at every point; the others keep the system's values.
+    A ``store`` (a netCDF folder, or a ``.zarr`` path laid out as the Dataset, its
+    dimension ``point``) records the points themselves: it is resumed only by a call
+    with the same points in the same order (another set is refused with a
+    ``StoreError``), split between processes with ``process_index`` /
+    ``process_count``, run on a Dask cluster with ``client``, and read back by
+    :func:`~stickslip_jax.io.combine_store`, as a grid's.
 
     **Returns** an ``xarray.Dataset`` with the dimension ``point`` (``0 .. N - 1``) in
     place of the grid's, each varied parameter a coordinate along ``point`` (select
@@ -59,12 +70,6 @@ def classify_points(
     >>> ds.chaotic.sel(oscillator=1).values.tolist()
     [1, 0]
     """
-    for name in ("store", "client"):
-        if name in parameters:
-            raise TypeError(
-                f"classify_points has no store: `{name}` is classify_grid's (a sweep to a "
-                "store, split between processes or run on a Dask cluster is a grid's)."
-            )
     system = system_argument(system, "classify_points")
     values, options = split_arguments(
         "classify_points",
@@ -76,15 +81,11 @@ def classify_points(
     if not isinstance(progress, bool):
         raise ValueError(f"`progress` must be True or False, got {progress!r}.")
     prot, num, exe = options["protocol"], options["numerics"], options["execution"]
-    if any(v is not None for v in (exe.process_index, exe.process_count, exe.wait)):
-        raise ValueError(
-            "`process_index`, `process_count` and `wait` split a sweep between processes "
-            "through a store, which classify_points has not: use classify_grid."
-        )
+    check_store_arguments(exe, store, client)
     dt = np.dtype(num.dtype)
-    (size,) = (len(a) for a in points.axes.values())
+    size = points.size
     with jax.enable_x64(dt == np.float64):
-        prepared = prepare_classification(system, size, prot, num, exe, indicators)
+        prepared = prepare_classification(system, size, prot, num, exe, indicators, store=store)
         bar = Progress(size, enabled=progress, label="classify_points")
         config = {
             **system_config(system),
@@ -93,7 +94,9 @@ def classify_points(
             "layout": "points",
             **prepared.config,
         }
-        outputs = run_chunks(prepared.sweep, points.points, on_chunk=bar)
+        outputs = classification_outputs(
+            prepared, system, points, num, exe, config, "classify_points", store, client, bar
+        )
     return build_dataset(
         points.axes,
         points.scalars,

@@ -39,6 +39,7 @@ from ..sweep import (
     status_counts,
 )
 from . import _files
+from ._layout import grid_config
 from ._store import ChunkStore, StoreError, StoreIncompleteError
 from ._zarr import is_zarr_path
 from ._zarr_run import run_with_zarr, workers_compute_settings
@@ -88,11 +89,7 @@ def store_config(
             "diffrax": diffrax.__version__,
         },
         "system": dict(system),
-        "grid": {
-            "axes": {k: np.asarray(v, np.float64).tolist() for k, v in grid.axes.items()},
-            "axis_order": list(grid.axes),
-            "scalars": {k: float(v) for k, v in grid.scalars.items()},
-        },
+        "grid": grid_config(grid),
         "protocol": dict(protocol),
         "numerics": dict(numerics),
         "indicators": dict(indicators),
@@ -107,7 +104,9 @@ def store_config(
 
 
 def _axis_points(grid: Grid, start: int, stop: int) -> dict[str, np.ndarray]:
-    return {name: grid.points[name][start:stop] for name in grid.axes}
+    """The parameters a chunk file records at its points (``per_point_names``)."""
+    names = grid.axes if grid.varied is None else grid.varied
+    return {name: grid.points[name][start:stop] for name in names}
 
 
 def _process_split(process_index, process_count) -> tuple[int, int]:
@@ -284,8 +283,9 @@ def run_with_store(
                 f"{where}: this process's {len(mine)} chunks are stored ({computed} computed "
                 f"in this call), but {len(missing)} chunk(s) of other processes are still "
                 f"missing after waiting {wait} s ({shown}). Call again later, or call "
-                "classify_grid with process_count=1 (or combine_store(path)) once they "
-                "are done; process_count=1 also computes chunks whose owners died."
+                f"{config.get('function', 'classify_grid')} with process_count=1 (or "
+                "combine_store(path)) once they are done; process_count=1 also computes "
+                "chunks whose owners died."
             )
         if time.monotonic() - last_note >= 60:
             logger.info("%s: waiting for %d chunk(s) of other processes", where, len(missing))

@@ -15,6 +15,7 @@ import xarray as xr
 from ..numerics import STATUS_MEANINGS
 from ..sweep import Outputs, Progress, format_counts
 from ._dataset import build_dataset, variable_from_json
+from ._layout import config_along, config_axes
 from ._store import MANIFEST, ChunkStore, StoreDamageError, StoreError, StoreIncompleteError
 from ._zarr import ZarrStore, is_zarr_path
 from ._zarr_chunks import missing_files
@@ -140,7 +141,7 @@ def combine_store(path: str | os.PathLike, *, progress: bool = False) -> xr.Data
         raise StoreIncompleteError(
             f"store {str(path)!r} is missing {len(missing)} of {store.n_chunks} chunks "
             f"({shown}). Let the processes that own them finish, or compute them with "
-            "the same classify_grid call and store=path."
+            f"the same {config.get('function', 'classify_grid')} call and store=path."
         )
     if zarr_store:
         return store.dataset(store.load())
@@ -155,9 +156,8 @@ def combine_store(path: str | os.PathLike, *, progress: bool = False) -> xr.Data
     store.load_each(range(store.n_chunks), put)  # every damaged file named
     bar.finish(f"{store.n_points} points: {format_counts(outputs.counts)}")
     grid, ds = config["grid"], config["dataset"]
-    axes = {k: np.asarray(grid["axes"][k], np.float64) for k in grid["axis_order"]}
     return build_dataset(
-        axes,
+        config_axes(grid),
         grid["scalars"],
         {k: tuple(v) for k, v in ds["parameters"].items()},
         outputs.arrays,
@@ -165,6 +165,7 @@ def combine_store(path: str | os.PathLike, *, progress: bool = False) -> xr.Data
         ds["attrs"],
         n=int(config["system"]["n"]),
         title=ds["title"],
+        along=config_along(grid),
     )
 
 

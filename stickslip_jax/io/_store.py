@@ -50,6 +50,7 @@ import numpy as np
 import xarray as xr
 
 from . import _files
+from ._layout import per_point_names
 
 __all__ = [
     "FORMAT",
@@ -324,7 +325,7 @@ class ChunkStore:
             )
             data_vars[name] = (("point", *trailing), arr)
         coords = {"point": ("point", np.arange(start, stop, dtype=np.int64))}
-        for name in self.config["grid"]["axis_order"]:
+        for name in per_point_names(self.config["grid"]):
             coords[name] = ("point", np.asarray(points[name], np.float64))
         attrs = {
             "title": "stickslip_jax store chunk",
@@ -408,11 +409,11 @@ class ChunkStore:
         if not np.array_equal(ds["point"].values, np.arange(start, stop)):
             raise self._damaged(path, "its point indices are wrong")
         if points is not None:
-            for name in self.config["grid"]["axis_order"]:
+            for name in per_point_names(self.config["grid"]):
                 if name not in ds.coords or not np.array_equal(
                     ds[name].values, np.asarray(points[name], np.float64)
                 ):
                     raise self._damaged(path, f"its {name!r} values are not the grid's")
-        axes = set(self.config["grid"]["axis_order"])
-        outputs = {n: np.asarray(ds[n].values) for n in ds.data_vars if n not in axes}
+        recorded = set(per_point_names(self.config["grid"]))
+        outputs = {n: np.asarray(ds[n].values) for n in ds.data_vars if n not in recorded}
         return outputs, attrs

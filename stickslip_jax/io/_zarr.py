@@ -47,6 +47,7 @@ import xarray as xr
 
 from . import _files
 from ._dataset import build_dataset, variable_from_json
+from ._layout import config_along, config_axes
 from ._store import StoreError, config_refusal
 from ._zarr_chunks import damage_error, done_marker, missing_files, unreadable, variable_encoding
 
@@ -125,7 +126,7 @@ class ZarrStore:
         self.path = Path(path)
         grid = config["grid"]
         self.dims = tuple(grid["axis_order"])
-        self.axes = {k: np.asarray(grid["axes"][k], np.float64) for k in self.dims}
+        self.axes = config_axes(grid)
         self.shape = tuple(len(a) for a in self.axes.values())
         layout = dict(config["layout"])
         self.block = block_shape(self.shape, layout["chunk_size"])
@@ -208,9 +209,10 @@ class ZarrStore:
         """The Dataset of block ``index`` (all points when ``None``) from its flat
         outputs, laid out as the final Dataset."""
         ds = self.config["dataset"]
-        axes = self.axes
+        axes, where = self.axes, ()
         if index is not None:
-            axes = {k: a[s] for (k, a), s in zip(axes.items(), self.slices(index), strict=True)}
+            where = self.slices(index)
+            axes = {k: a[s] for (k, a), s in zip(axes.items(), where, strict=True)}
         return build_dataset(
             axes,
             self.config["grid"]["scalars"],
@@ -220,6 +222,7 @@ class ZarrStore:
             ds["attrs"],
             n=int(self.config["system"]["n"]),
             title=ds["title"],
+            along=config_along(self.config["grid"], *where[:1]),  # points: one axis
         )
 
     def _create(self, outputs) -> None:
@@ -235,8 +238,8 @@ class ZarrStore:
             }
             # One lazy dask chunk per variable (nothing is computed or written: the
             # graph stays small for any size); the Zarr chunks are the blocks.
-            template = self.dataset(empty)
-            template = template.chunk(dict.fromkeys(template.dims, -1))
+            plain = self.dataset(empty)  # its coordinates in memory: written here
+            template = plain.chunk(dict.fromkeys(plain.dims, -1)).assign_coords(plain.coords)
             encoding = {
                 name: variable_encoding(var, (*self.block, *var.shape[len(self.dims) :]))
                 for name, var in template.data_vars.items()

@@ -277,8 +277,8 @@ def run_with_zarr(
                 f"{where}: this process's {len(mine)} blocks are stored ({computed} computed "
                 f"in this call), but {len(missing)} block(s) of other processes are still "
                 f"missing after waiting {wait} s ({shown}). Call again later, or call "
-                "classify_grid with process_count=1 once they are done; process_count=1 "
-                "also computes blocks whose owners died."
+                f"{st.config.get('function', 'classify_grid')} with process_count=1 once "
+                "they are done; process_count=1 also computes blocks whose owners died."
             )
         time.sleep(1.0)
     result = st.load()
