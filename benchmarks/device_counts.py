@@ -39,6 +39,8 @@ import _common as C
 import c_compare
 import numpy as np
 
+import stickslip_jax  # noqa: F401  (before JAX starts: the parent's devices as a user's)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 CHILD = r"""
