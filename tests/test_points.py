@@ -173,11 +173,32 @@ def test_a_store_of_points_resumes_and_refuses_other_points(tmp_path, caplog, ki
             assert lazy.v0.dims == ("point",) and lazy.point.dtype == np.int64
             np.testing.assert_array_equal(lazy.v0.values, v0)
             np.testing.assert_array_equal(lazy.amplitude.values, plain.amplitude.values)
-    with pytest.raises(ss.StoreError, match=r"grid\.points\.v0"):
+    with pytest.raises(ss.StoreError, match=r"grid\.points\.sha256"):
         ss.classify_points(v0=v0[::-1], T01=T01[::-1], store=path, **STORE_KW)
     with pytest.raises(ss.StoreError, match="different configuration"):
         ss.classify_grid(v0=np.arange(1.0, 14.0), T01=30.0, store=path, **STORE_KW)
     _same(ss.combine_store(path), plain)  # untouched
+    # The configuration names the points by a digest (it stays small whatever their
+    # number: every process and Dask task reads it); the values are the Zarr store's
+    # coordinates or a file beside the folder's manifest, checked when read.
+    if kind == "zarr":
+        config = ss.io.ZarrStore.read_config(path)
+    else:
+        config = ss.io.ChunkStore.read_manifest(path)["config"]
+    recorded = config["grid"]["points"]
+    assert recorded["names"] == ["v0", "T01"] and recorded["n"] == 13
+    assert len(recorded["sha256"]) == 64 and "values" not in recorded
+    if kind == "zarr":
+        import zarr
+
+        zarr.open_group(path, mode="r+", zarr_format=2)["v0"][3] = 9.0
+    else:
+        with np.load(path / "points.npz") as stored:
+            np.testing.assert_array_equal(stored["v0"], v0)
+            np.testing.assert_array_equal(stored["T01"], T01)
+        np.savez(path / "points.npz", v0=v0 + 1.0, T01=T01)
+    with pytest.raises(ss.StoreDamageError, match=r"not (its|the store's) points"):
+        ss.combine_store(path)
 
 
 def test_a_store_of_points_is_checked_chunk_by_chunk(tmp_path):

@@ -50,11 +50,12 @@ def classify_points(
     one length ``N``, and point ``k`` takes the ``k``-th value of each (points may
     repeat); a scalar is fixed at every point; the others keep the system's values.
     A ``store`` (a netCDF folder, or a ``.zarr`` path laid out as the Dataset, its
-    dimension ``point``) records the points themselves: it is resumed only by a call
-    with the same points in the same order (another set is refused with a
-    ``StoreError``), split between processes with ``process_index`` /
-    ``process_count``, run on a Dask cluster with ``client``, and read back by
-    :func:`~stickslip_jax.io.combine_store`, as a grid's.
+    dimension ``point``) records which points it holds (their SHA-256 digest in its
+    configuration, their values beside it): it is resumed only by a call with the
+    same points in the same order (another set is refused with a ``StoreError``),
+    split between processes with ``process_index`` / ``process_count``, run on a Dask
+    cluster with ``client``, and read back by :func:`~stickslip_jax.io.combine_store`,
+    as a grid's.
 
     **Returns** an ``xarray.Dataset`` with the dimension ``point`` (``0 .. N - 1``) in
     place of the grid's, each varied parameter a coordinate along ``point`` (select

@@ -39,7 +39,7 @@ from ..sweep import (
     status_counts,
 )
 from . import _files
-from ._layout import grid_config
+from ._layout import grid_config, points_of, write_points
 from ._store import ChunkStore, StoreError, StoreIncompleteError
 from ._zarr import is_zarr_path
 from ._zarr_run import run_with_zarr, workers_compute_settings
@@ -195,6 +195,11 @@ def run_with_store(
             client=client,
         )
     st = ChunkStore(store, config)
+    if (values := points_of(grid)) is not None:  # what combine_store lays them out by
+        try:
+            write_points(st.path, values)
+        except OSError as e:
+            raise st._write_failure("the points", e) from e
     n_points, n_chunks = st.n_points, st.n_chunks
     sleep = float(os.environ.get(TEST_SLEEP_ENV, "0") or 0)
 

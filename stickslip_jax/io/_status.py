@@ -15,7 +15,7 @@ import xarray as xr
 from ..numerics import STATUS_MEANINGS
 from ..sweep import Outputs, Progress, format_counts
 from ._dataset import build_dataset, variable_from_json
-from ._layout import config_along, config_axes
+from ._layout import POINTS_FILE, checked_points, config_axes, read_points
 from ._store import MANIFEST, ChunkStore, StoreDamageError, StoreError, StoreIncompleteError
 from ._zarr import ZarrStore, is_zarr_path
 from ._zarr_chunks import missing_files
@@ -144,6 +144,8 @@ def combine_store(path: str | os.PathLike, *, progress: bool = False) -> xr.Data
             f"the same {config.get('function', 'classify_grid')} call and store=path."
         )
     if zarr_store:
+        if "points" in config["grid"]:
+            store.along = _zarr_points(store)
         return store.dataset(store.load())
     bar = Progress(store.n_points, enabled=progress, label="combine_store")
     outputs = Outputs(store.n_points, StoreError)
@@ -156,6 +158,20 @@ def combine_store(path: str | os.PathLike, *, progress: bool = False) -> xr.Data
     store.load_each(range(store.n_chunks), put)  # every damaged file named
     bar.finish(f"{store.n_points} points: {format_counts(outputs.counts)}")
     grid, ds = config["grid"], config["dataset"]
+    along = None
+    if "points" in grid:  # points given one by one: their values beside the manifest
+        try:
+            along = read_points(path)
+        except (OSError, ValueError) as e:
+            along = e
+        if not isinstance(along, dict) or not checked_points(along, grid):
+            file = Path(path) / POINTS_FILE
+            raise StoreDamageError(
+                f"the points file {str(file)!r} of store {str(path)!r} is missing or not "
+                "the store's points; delete it and call the same classify_points call "
+                "with store=path to write it again.",
+                [file],
+            )
     return build_dataset(
         config_axes(grid),
         grid["scalars"],
@@ -165,8 +181,23 @@ def combine_store(path: str | os.PathLike, *, progress: bool = False) -> xr.Data
         ds["attrs"],
         n=int(config["system"]["n"]),
         title=ds["title"],
-        along=config_along(grid),
+        along=along,
     )
+
+
+def _zarr_points(store: ZarrStore) -> dict[str, np.ndarray]:
+    """The coordinates of a Zarr store's points given one by one, read back and checked
+    against the digest in its configuration."""
+    root = store.zarr.open_group(store.path, mode="r", zarr_format=2, use_consolidated=True)
+    names = store.config["grid"]["points"]["names"]
+    values = {n: np.asarray(root[n][:], np.float64) for n in names if n in root}
+    if not checked_points(values, store.config["grid"]):
+        raise StoreDamageError(
+            f"the point coordinates of Zarr store {str(store.path)!r} are not its points "
+            "(changed outside stickslip_jax); delete the store to compute it again.",
+            [store.path],
+        )
+    return values
 
 
 def _zarr_status(path) -> StoreStatus:

@@ -47,7 +47,7 @@ import xarray as xr
 
 from . import _files
 from ._dataset import build_dataset, variable_from_json
-from ._layout import config_along, config_axes
+from ._layout import config_axes
 from ._store import StoreError, config_refusal
 from ._zarr_chunks import damage_error, done_marker, missing_files, unreadable, variable_encoding
 
@@ -111,7 +111,9 @@ class ZarrStore:
     :func:`~stickslip_jax.io.store_config`; its ``dataset`` entry gives the layout).
 
     ``outputs``: ``name -> (trailing shape, dtype)`` of the sweep's outputs, needed only
-    to create the store (the template); ``writable=False`` opens an existing store.
+    to create the store (the template); ``writable=False`` opens an existing store;
+    ``along``: the values of points given one by one (their coordinates along ``point``,
+    needed to create the store or build its whole Dataset; ``io._layout``).
     """
 
     def __init__(
@@ -121,9 +123,9 @@ class ZarrStore:
         *,
         outputs: Mapping[str, tuple[tuple[int, ...], np.dtype]] | None = None,
         writable: bool = True,
+        along: Mapping[str, np.ndarray] | None = None,
     ):
-        self.zarr = require_zarr()
-        self.path = Path(path)
+        self.zarr, self.path, self.along = require_zarr(), Path(path), along
         grid = config["grid"]
         self.dims = tuple(grid["axis_order"])
         self.axes = config_axes(grid)
@@ -208,11 +210,10 @@ class ZarrStore:
     def dataset(self, outputs: Mapping[str, np.ndarray], index: int | None = None) -> xr.Dataset:
         """The Dataset of block ``index`` (all points when ``None``) from its flat
         outputs, laid out as the final Dataset."""
-        ds = self.config["dataset"]
-        axes, where = self.axes, ()
-        if index is not None:
-            where = self.slices(index)
-            axes = {k: a[s] for (k, a), s in zip(axes.items(), where, strict=True)}
+        ds, axes, along = self.config["dataset"], self.axes, self.along
+        if index is not None:  # a block to write: its coordinates are the template's
+            axes = {k: a[s] for (k, a), s in zip(axes.items(), self.slices(index), strict=True)}
+            along = {} if "points" in self.config["grid"] else None
         return build_dataset(
             axes,
             self.config["grid"]["scalars"],
@@ -222,7 +223,7 @@ class ZarrStore:
             ds["attrs"],
             n=int(self.config["system"]["n"]),
             title=ds["title"],
-            along=config_along(self.config["grid"], *where[:1]),  # points: one axis
+            along=along,
         )
 
     def _create(self, outputs) -> None:

@@ -40,6 +40,7 @@ from ..sweep import (
     status_counts as _status_counts,
 )
 from . import _files
+from ._layout import points_of
 from ._store import StoreError, StoreIncompleteError
 from ._zarr import ZarrStore, is_new_store
 
@@ -209,7 +210,7 @@ def run_with_zarr(
     outputs = None
     if is_new_store(store):
         outputs = output_shapes(sweep, names)
-    st = ZarrStore(store, config, outputs=outputs)
+    st = ZarrStore(store, config, outputs=outputs, along=points_of(grid))
     sleep = float(os.environ.get(TEST_SLEEP_ENV, "0") or 0)
     present = st.present()
     mine = [i for i in range(st.n_chunks) if i % process_count == process_index]
