@@ -133,6 +133,8 @@ def test_two_stores_of_one_configuration_on_one_client(tmp_path, reference, monk
     same(result["a"], reference)
 
 
+@pytest.mark.slow  # 16 s; the Dask path is the grid's (above), the points' store is
+# tested by default in tests/test_points.py
 def test_points_on_a_cluster(tmp_path):
     """``classify_points`` on a Dask client: its Zarr store of points (dimension
     ``point``) holds the local run's Dataset, bit for bit."""
