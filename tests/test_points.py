@@ -199,6 +199,10 @@ def test_a_store_of_points_resumes_and_refuses_other_points(tmp_path, caplog, ki
         np.savez(path / "points.npz", v0=v0 + 1.0, T01=T01)
     with pytest.raises(ss.StoreDamageError, match=r"not (its|the store's) points"):
         ss.combine_store(path)
+    if kind == "folder":  # the repair the error names: delete the file, call again
+        (path / "points.npz").unlink()
+        _same(ss.classify_points(v0=v0, T01=T01, store=path, **STORE_KW), plain)
+        _same(ss.combine_store(path), plain)
 
 
 def test_a_store_of_points_is_checked_chunk_by_chunk(tmp_path):

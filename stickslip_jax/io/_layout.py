@@ -111,7 +111,7 @@ def write_points(path: Path, values: Mapping[str, np.ndarray]) -> None:
 
 
 def read_points(path: Path) -> dict[str, np.ndarray]:
-    """The values in :data:`POINTS_FILE` of the folder ``path`` (``OSError`` or
-    ``ValueError`` when missing or unreadable)."""
+    """The values in :data:`POINTS_FILE` of the folder ``path`` (an exception when it
+    is missing or unreadable)."""
     with np.load(Path(path) / POINTS_FILE, allow_pickle=False) as data:
         return {name: np.asarray(data[name], np.float64) for name in data.files}

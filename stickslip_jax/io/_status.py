@@ -162,9 +162,9 @@ def combine_store(path: str | os.PathLike, *, progress: bool = False) -> xr.Data
     if "points" in grid:  # points given one by one: their values beside the manifest
         try:
             along = read_points(path)
-        except (OSError, ValueError) as e:
-            along = e
-        if not isinstance(along, dict) or not checked_points(along, grid):
+        except Exception:  # missing, truncated, not an npz file
+            along = None
+        if along is None or not checked_points(along, grid):
             file = Path(path) / POINTS_FILE
             raise StoreDamageError(
                 f"the points file {str(file)!r} of store {str(path)!r} is missing or not "
