@@ -5,11 +5,11 @@ the exact event-driven solution elsewhere, and here a chain's regular point is c
 against it directly."""
 
 import logging
-import re
 
 import numpy as np
 import pytest
 import xarray as xr
+from _datasets import computed_chunks, same
 
 import stickslip_jax as ss
 from stickslip_jax import models, testing as T
@@ -125,23 +125,6 @@ def _sample() -> tuple[np.ndarray, np.ndarray]:
     return v0, T01
 
 
-def _same(a: xr.Dataset, b: xr.Dataset) -> None:
-    """Identical values, dtypes, coordinates and attributes, except ``history``."""
-    a, b = a.copy(), b.copy()
-    a.attrs.pop("history")
-    b.attrs.pop("history")
-    xr.testing.assert_identical(a, b)
-    assert {k: v.dtype for k, v in a.variables.items()} == {
-        k: v.dtype for k, v in b.variables.items()
-    }
-
-
-def _computed(text: str) -> int:
-    found = re.findall(r"(\d+) chunk\(s\) computed in this call", text)
-    assert found, text
-    return int(found[-1])
-
-
 @pytest.mark.parametrize("kind", ["folder", "zarr"])
 def test_a_store_of_points_resumes_and_refuses_other_points(tmp_path, caplog, kind):
     """A store of points (a netCDF folder or Zarr): split between two processes, then
@@ -161,12 +144,12 @@ def test_a_store_of_points_resumes_and_refuses_other_points(tmp_path, caplog, ki
         )
     assert ss.store_status(path).missing == (1,)
     caplog.clear()
-    _same(ss.classify_points(v0=v0, T01=T01, store=path, **STORE_KW), plain)
-    assert _computed(caplog.text) == 1
+    same(ss.classify_points(v0=v0, T01=T01, store=path, **STORE_KW), plain)
+    assert computed_chunks(caplog.text) == 1
     caplog.clear()
-    _same(ss.classify_points(v0=v0, T01=T01, store=path, **STORE_KW), plain)
-    assert _computed(caplog.text) == 0
-    _same(ss.combine_store(path), plain)
+    same(ss.classify_points(v0=v0, T01=T01, store=path, **STORE_KW), plain)
+    assert computed_chunks(caplog.text) == 0
+    same(ss.combine_store(path), plain)
     if kind == "zarr":  # laid out as the Dataset: the point dimension, v0 along it
         with xr.open_zarr(path) as lazy:
             assert lazy.amplitude.dims == ("point", "oscillator")
@@ -177,7 +160,7 @@ def test_a_store_of_points_resumes_and_refuses_other_points(tmp_path, caplog, ki
         ss.classify_points(v0=v0[::-1], T01=T01[::-1], store=path, **STORE_KW)
     with pytest.raises(ss.StoreError, match="different configuration"):
         ss.classify_grid(v0=np.arange(1.0, 14.0), T01=30.0, store=path, **STORE_KW)
-    _same(ss.combine_store(path), plain)  # untouched
+    same(ss.combine_store(path), plain)  # untouched
     # The configuration names the points by a digest (it stays small whatever their
     # number: every process and Dask task reads it); the values are the Zarr store's
     # coordinates or a file beside the folder's manifest, checked when read.
@@ -201,8 +184,8 @@ def test_a_store_of_points_resumes_and_refuses_other_points(tmp_path, caplog, ki
         ss.combine_store(path)
     if kind == "folder":  # the repair the error names: delete the file, call again
         (path / "points.npz").unlink()
-        _same(ss.classify_points(v0=v0, T01=T01, store=path, **STORE_KW), plain)
-        _same(ss.combine_store(path), plain)
+        same(ss.classify_points(v0=v0, T01=T01, store=path, **STORE_KW), plain)
+        same(ss.combine_store(path), plain)
 
 
 def test_a_store_of_points_is_checked_chunk_by_chunk(tmp_path):

@@ -19,6 +19,7 @@ import jax
 import numpy as np
 import pytest
 import xarray as xr
+from _datasets import computed_chunks, same
 
 import stickslip_jax as ss
 import stickslip_jax.io._files as files_module
@@ -42,24 +43,6 @@ ROOT = Path(__file__).resolve().parents[1]
 def reference():
     """The uninterrupted run, without a store."""
     return ss.classify_grid(**KW)
-
-
-def same(a: xr.Dataset, b: xr.Dataset) -> None:
-    """Identical values, dtypes, coordinates and attributes, except ``history``."""
-    a, b = a.copy(), b.copy()
-    a.attrs.pop("history")
-    b.attrs.pop("history")
-    xr.testing.assert_identical(a, b)
-    assert {k: v.dtype for k, v in a.variables.items()} == {
-        k: v.dtype for k, v in b.variables.items()
-    }
-
-
-def computed_chunks(text: str) -> int:
-    """The number of chunks the last call reports it computed."""
-    found = re.findall(r"(\d+) chunk\(s\) computed in this call", text)
-    assert found, text
-    return int(found[-1])
 
 
 def chunk_files(path: Path) -> dict[str, tuple[int, int, int]]:

@@ -14,6 +14,7 @@ from unittest import mock
 import numpy as np
 import pytest
 import xarray as xr
+from _datasets import computed_chunks, same
 
 import stickslip_jax as ss
 import stickslip_jax.io._files as files_module
@@ -40,17 +41,6 @@ def reference():
     return ss.classify_grid(**KW)
 
 
-def same(a: xr.Dataset, b: xr.Dataset) -> None:
-    """Identical values, dtypes, coordinates and attributes, except ``history``."""
-    a, b = a.copy(), b.copy()
-    a.attrs.pop("history")
-    b.attrs.pop("history")
-    xr.testing.assert_identical(a, b)
-    assert {k: v.dtype for k, v in a.variables.items()} == {
-        k: v.dtype for k, v in b.variables.items()
-    }
-
-
 def same_opened(lazy: xr.Dataset, reference: xr.Dataset) -> None:
     """``xr.open_zarr`` of a complete store holds the reference's values: its integer
     variables read as floats (xarray masks their fill value, -1), without a NaN."""
@@ -60,12 +50,6 @@ def same_opened(lazy: xr.Dataset, reference: xr.Dataset) -> None:
             assert lazy[name].dtype.kind == "f" and not lazy[name].isnull().any(), name
             lazy[name] = lazy[name].astype(var.dtype)
     same(lazy, reference)
-
-
-def computed(text: str) -> int:
-    found = re.findall(r"(\d+) chunk\(s\) computed in this call", text)
-    assert found, text
-    return int(found[-1])
 
 
 def chunk_files(path) -> dict[str, int]:
@@ -95,7 +79,7 @@ def test_zarr_store_streams_resumes_and_reads_lazily(tmp_path, reference, caplog
     caplog.set_level(logging.INFO, logger="stickslip_jax")
     path = tmp_path / "sweep.zarr"
     first = ss.classify_grid(**KW, store=path)
-    assert computed(caplog.text) == N_BLOCKS
+    assert computed_chunks(caplog.text) == N_BLOCKS
     same(first, reference)
     with xr.open_zarr(path) as lazy:  # the store is the Dataset
         assert lazy.divergence.chunks is not None  # dask-backed: lazy
@@ -116,7 +100,7 @@ def test_zarr_store_streams_resumes_and_reads_lazily(tmp_path, reference, caplog
     before = chunk_files(path)
     caplog.clear()
     same(ss.classify_grid(**KW, store=str(path)), reference)
-    assert computed(caplog.text) == 0
+    assert computed_chunks(caplog.text) == 0
     assert chunk_files(path) == before  # nothing rewritten
 
 
@@ -154,7 +138,7 @@ def test_partial_store_resumes_only_missing(tmp_path, reference, caplog):
     before = {k: v for k, v in chunk_files(path).items() if "done" not in k}
     caplog.clear()
     same(ss.classify_grid(**KW, store=path), reference)
-    assert computed(caplog.text) == 2
+    assert computed_chunks(caplog.text) == 2
     after = chunk_files(path)
     assert all(after[k] == v for k, v in before.items())  # stored blocks not rewritten
 
@@ -212,7 +196,7 @@ def test_zarr_read_only_and_full_disk(tmp_path, reference, caplog, monkeypatch):
     monkeypatch.undo()
     caplog.clear()
     same(ss.classify_grid(**KW, store=path), reference)
-    assert computed(caplog.text) == 2
+    assert computed_chunks(caplog.text) == 2
     monkeypatch.setattr(files_module, "create_tmp", denied)
     same(ss.classify_grid(**KW, store=path), reference)  # complete: read without writing
 
@@ -306,7 +290,7 @@ def test_zarr_sigkill_then_resume(tmp_path, reference, caplog):
     assert 1 <= len(survived) < N_BLOCKS
     caplog.set_level(logging.INFO, logger="stickslip_jax")
     same(ss.classify_grid(**KW, store=path), reference)
-    assert computed(caplog.text) == N_BLOCKS - len(survived)
+    assert computed_chunks(caplog.text) == N_BLOCKS - len(survived)
 
 
 @pytest.mark.slow
@@ -403,6 +387,6 @@ def test_zarr_damaged_blocks_are_never_used(tmp_path, reference, caplog):
         marker.unlink()
     caplog.clear()
     same(ss.classify_grid(**KW, store=path), reference)
-    assert computed(caplog.text) == 3
+    assert computed_chunks(caplog.text) == 3
     assert ss.store_status(path).complete and ss.store_status(path).damaged == ()
     same(ss.combine_store(path), reference)
