@@ -22,11 +22,13 @@ from ..models import AbstractBeltSystem, TwoMassBelt
 from ..models._checks import check_shapes
 from ..models._parameters import check_parameter_values, is_concrete
 from ..numerics import Numerics, Protocol, is_real_number
+from ..sweep import Grid, make_grid, make_points
 
 __all__ = [
     "Execution",
     "bind_parameters",
     "check_point_values",
+    "grid_of",
     "split_arguments",
     "system_argument",
     "traced_checks",
@@ -213,6 +215,25 @@ def bind_parameters(
             raise TypeError(f"{function}() got `{k}` both by position and by name.")
         values[k] = v
     return values
+
+
+#: How the 1-D arrays of a call combine: crossed into a grid or zipped into points.
+LAYOUTS = ("grid", "points")
+
+
+def grid_of(system: AbstractBeltSystem, values: Mapping[str, object], layout) -> Grid:
+    """The parameter values of a call as a grid (``layout="grid"``: every 1-D array an
+    axis, crossed; :func:`~stickslip_jax.sweep.make_grid`) or as points
+    (``layout="points"``: the 1-D arrays of one length zipped, the single axis
+    ``point``; :func:`~stickslip_jax.sweep.make_points`)."""
+    if isinstance(layout, str) and layout == "grid":
+        return make_grid(system, values)
+    if isinstance(layout, str) and layout == "points":
+        return make_points(system, values)
+    raise ValueError(
+        "`layout` must be 'grid' (the 1-D arrays are axes, crossed) or 'points' (they "
+        f"are zipped: point k takes the k-th value of each), got {layout!r}."
+    )
 
 
 def check_point_values(system: AbstractBeltSystem, values: dict) -> None:

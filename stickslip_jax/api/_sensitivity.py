@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -20,7 +19,6 @@ from ..sweep import (
     chunk_values,
     default_max_chunk_points,
     iter_chunks,
-    make_grid,
     template_of,
 )
 from ._amplitude_options import (
@@ -30,8 +28,10 @@ from ._amplitude_options import (
     make_config,
 )
 from ._amplitudes import amplitudes_and_status
-from ._arguments import bind_parameters, system_argument
+from ._arguments import bind_parameters, grid_of, system_argument
+from ._classification_check import check_classification
 from ._classify import PAPER_SECTION_T02, classify_grid, paper_axis
+from ._points import classify_points
 
 __all__ = ["sensitivity_map"]
 
@@ -44,125 +44,6 @@ def _derivative_units(units: str) -> str:
         "N m-1": "m2 N-1",
         "1": "m",
     }.get(units, f"m ({units})-1")
-
-
-#: The title of a Dataset of ``classify_grid`` (``global_attrs``).
-_CLASSIFY_TITLE = "stickslip_jax classify_grid"
-
-
-def _classification_config(ds: xr.Dataset) -> dict:
-    """What ``classify_grid`` wrote of its configuration: the flat attributes, updated
-    from ``config_json`` where it can be read (it holds them all, lists included)."""
-    config = dict(ds.attrs)
-    text = ds.attrs.get("config_json")
-    if isinstance(text, str):
-        try:
-            parsed = json.loads(text)
-        except json.JSONDecodeError:
-            parsed = None
-        if isinstance(parsed, dict):
-            config.update(parsed)
-    return config
-
-
-def _close(a, b, rtol: float) -> bool:
-    try:
-        a = np.asarray(a, dtype=np.float64)
-        b = np.asarray(b, dtype=np.float64)
-    except (TypeError, ValueError):
-        return False
-    return a.shape == b.shape and bool(np.allclose(a, b, rtol=rtol, atol=rtol))
-
-
-def _check_classification(ds, grid, system: AbstractBeltSystem, cfg, y0: np.ndarray) -> None:
-    """``ds`` is a classification of ``system`` on ``grid`` with the map's protocol.
-
-    Its dims and coordinates decide (they are what ``classify_grid`` writes; a hand-made
-    Dataset with only ``chaotic``, ``status`` and the swept axes passes); its attributes
-    (``config_json``, else the flat ones) are compared where present: the system's class,
-    ``n_oscillators``, the fixed parameters (``param_<name>``) and the protocol
-    (``y0``, ``t_end``, ``t_transient``). The classification's own options (twin test,
-    solver, tolerances, dtype) are its own and not compared. Raises a ``ValueError``
-    naming the first mismatch.
-    """
-    if not isinstance(ds, xr.Dataset) or "chaotic" not in ds or "status" not in ds:
-        raise ValueError(
-            "`classification` must be a Dataset of classify_grid with `chaotic` and `status` "
-            "(computed with the twin test: indicators must include 'twin')."
-        )
-    config = _classification_config(ds)
-    cls_name = type(system).__name__
-    title = config.get("title")
-    if isinstance(title, str) and title.startswith("stickslip_jax") and title != _CLASSIFY_TITLE:
-        raise ValueError(
-            f"`classification` is a Dataset of {title.removeprefix('stickslip_jax ')!r}, "
-            "not of classify_grid."
-        )
-    if "system" in config and config["system"] != cls_name:
-        raise ValueError(
-            f"`classification` is of a {config['system']}, the map's system is a {cls_name}."
-        )
-    n = system.n
-    n_cls = ds.sizes.get("oscillator", config.get("n_oscillators"))
-    if "oscillator" not in ds["chaotic"].dims or n_cls != n or config.get("n_oscillators", n) != n:
-        raise ValueError(
-            f"`classification` has {n_cls} oscillator(s) (`chaotic` over dims "
-            f"{list(ds['chaotic'].dims)}), the map's {cls_name} has {n}."
-        )
-    names = system.parameters()
-    dtype = config.get("dtype", "float64")
-    rtol = 8 * float(np.finfo(dtype if dtype in ("float32", "float64") else "float64").eps)
-
-    # The swept axes: the same dimensions, with the same values.
-    for name, axis in grid.axes.items():
-        if name not in ds.dims:
-            raise ValueError(f"`classification` does not have the grid's `{name}` axis.")
-        if not (name in ds.coords and _close(ds[name].values, axis, 1e-12)):
-            raise ValueError(
-                f"`classification`'s `{name}` axis differs from the grid's: "
-                f"{ds[name].values if name in ds.coords else 'no coordinate'} vs {axis}."
-            )
-    for var, own in (("status", ()), ("chaotic", ("oscillator",))):
-        extra = [d for d in ds[var].dims if d not in grid.axes and d not in own]
-        if extra:
-            raise ValueError(
-                f"`classification`'s `{var}` has dimensions {extra} that the grid lacks."
-            )
-
-    # The parameters: a classify_grid Dataset names all its system's, none other.
-    given = {k.removeprefix("param_") for k in config if k.startswith("param_")}
-    foreign = sorted(given - set(names))
-    if foreign:
-        raise ValueError(
-            f"`classification` has parameters {foreign} that the map's {cls_name} lacks "
-            f"(its parameters: {', '.join(names)})."
-        )
-    if given or "swept" in config:
-        missing = [
-            k for k in grid.scalars if k not in given and not (k in ds.coords and k not in ds.dims)
-        ]
-        if missing:
-            raise ValueError(f"`classification` does not give the fixed parameters {missing}.")
-    for name, value in grid.scalars.items():
-        if name in ds.coords and ds[name].ndim == 0:
-            theirs = ds[name].values
-        elif name in given:
-            theirs = config[f"param_{name}"]
-        else:
-            continue
-        if not _close(theirs, value, rtol):
-            raise ValueError(
-                f"`classification` was computed at {name} = {theirs}, the map at {name} = {value}."
-            )
-
-    # The protocol of the nominal solve: the same initial state and time window.
-    for key, ours in (("y0", y0), ("t_end", cfg.t_end), ("t_transient", cfg.t_transient)):
-        if key in config and not _close(config[key], ours, rtol):
-            theirs = np.asarray(config[key]).tolist()
-            raise ValueError(
-                f"`classification` was computed with {key} = {theirs}, the map with "
-                f"{key} = {np.asarray(ours).tolist()}."
-            )
 
 
 def _batch_points(n_points: int) -> int:
@@ -195,6 +76,7 @@ def sensitivity_map(
     *values,
     system: AbstractBeltSystem | None = None,
     wrt: str | Sequence[str] = ("v0",),
+    layout: str = "grid",
     y0=None,
     t_end: float = 120.0,
     t_transient: float = 60.0,
@@ -223,9 +105,13 @@ def sensitivity_map(
     system, or by name; scalars or 1-D arrays, every 1-D array a dimension named after
     it; the others keep the system's values; the paper's system with no values at all
     takes its section ``T02 = 19.62``). ``system``: default the paper's. ``wrt``: a name
-    or names of the system's parameters (default ``("v0",)``). Protocol and numerics as
+    or names of the system's parameters (default ``("v0",)``). ``layout="points"``: the
+    1-D arrays are zipped into points instead (one length ``N``, point ``k`` the
+    ``k``-th value of each, as in :func:`~stickslip_jax.classify_points`; the
+    classification is then ``classify_points``'s). Protocol and numerics as
     in :func:`~stickslip_jax.amplitudes`. ``classification``: a Dataset of
-    ``classify_grid`` of the same system on the same grid, with the same ``y0``,
+    ``classify_grid`` (``classify_points`` for points) of the same system on the same
+    grid (points), with the same ``y0``,
     ``t_end`` and ``t_transient`` (its ``chaotic`` and ``status`` are used; the
     oscillators, swept axes, fixed parameters and, where its attributes give them, the
     system's class and the protocol are checked, a ``ValueError`` naming a mismatch);
@@ -237,7 +123,8 @@ def sensitivity_map(
     ``classify_grid``), the last one padded by repeating its final point, so that grids
     of similar sizes share one compilation; a point's values do not depend on its batch.
 
-    **Returns** an ``xarray.Dataset`` with dims named after the swept parameters and
+    **Returns** an ``xarray.Dataset`` with dims named after the swept parameters (for
+    points: ``point``, each varied parameter a coordinate along it) and
     ``oscillator = 1..n``: ``amplitude`` [m] (smoothed model), one
     ``d_amplitude_d_<p>`` per ``wrt`` entry (units ``m`` per unit of ``p``), the
     classification's ``chaotic`` (0/1), ``status`` (of the smoothed solve) and
@@ -258,7 +145,7 @@ def sensitivity_map(
     bound = {k: v for k, v in bound.items() if v is not None}
     if not explicit and not bound:
         bound = {"v0": paper_axis("v0"), "T01": paper_axis("T01"), "T02": PAPER_SECTION_T02}
-    grid = make_grid(system, bound)
+    grid = grid_of(system, bound, layout)
     cfg = make_config(
         t_end=t_end,
         t_transient=t_transient,
@@ -286,12 +173,15 @@ def sensitivity_map(
             t_transient=cfg.t_transient,
             **{k: options.pop(k) for k in protocol_keys if k in options},
         )
-        classification = classify_grid(
-            system, **{**grid.axes, **grid.scalars}, protocol=protocol, **options
-        )
+        if grid.varied is None:
+            given = {**grid.axes, **grid.scalars}
+            classification = classify_grid(system, **given, protocol=protocol, **options)
+        else:
+            given = {**{k: grid.points[k] for k in grid.varied}, **grid.scalars}
+            classification = classify_points(system, **given, protocol=protocol, **options)
     elif classify_options:
         raise ValueError("give either `classification` or `classify_options`, not both.")
-    _check_classification(classification, grid, system, cfg, y0_np)
+    check_classification(classification, grid, system, cfg, y0_np)
 
     n = system.n
     size = _batch_points(grid.size)
@@ -308,6 +198,7 @@ def sensitivity_map(
 
     dims = tuple(grid.axes)
     shape = grid.shape
+    along = None if grid.varied is None else {k: grid.points[k] for k in grid.varied}
     chaotic = np.asarray(classification["chaotic"].transpose(*dims, "oscillator").values)
     cstatus = np.asarray(classification["status"].transpose(*dims).values)
     chaotic_pt = np.any(chaotic.reshape(-1, n) > 0, axis=-1)
@@ -354,7 +245,8 @@ def sensitivity_map(
         "system": type(system).__name__,
         "n_oscillators": int(n),
         **{f"param_{k}": v for k, v in grid.scalars.items()},
-        "swept": ",".join(grid.axes) if grid.axes else "none",
+        "swept": ",".join(grid.axes if grid.varied is None else grid.varied) or "none",
+        "layout": layout,
         "wrt": ",".join(wrt_t),
         "y0": [float(v) for v in y0_np],
         "t_end": cfg.t_end,
@@ -372,6 +264,6 @@ def sensitivity_map(
     }
     return xr.Dataset(
         data_vars,
-        coords=parameter_coords(grid.axes, grid.scalars, grid_metadata(grid), n),
+        coords=parameter_coords(grid.axes, grid.scalars, grid_metadata(grid), n, along=along),
         attrs=global_attrs("stickslip_jax sensitivity_map", config),
     )

@@ -23,8 +23,8 @@ from ..numerics import (
     solve_copies,
     step_checks,
 )
-from ..sweep import BYTES_PER_POINT, Sweep, chunk_size_for, make_grid, run_chunks, template_of
-from ._arguments import Execution, split_arguments, system_argument
+from ..sweep import BYTES_PER_POINT, Sweep, chunk_size_for, run_chunks, template_of
+from ._arguments import Execution, grid_of, split_arguments, system_argument
 from ._classify import system_config
 
 __all__ = ["simulate"]
@@ -112,6 +112,7 @@ def simulate(
     *,
     ts=None,
     dt_save: float = 0.01,
+    layout: str = "grid",
     protocol: Protocol | None = None,
     numerics: Numerics | None = None,
     execution: Execution | None = None,
@@ -123,12 +124,18 @@ def simulate(
     defaults; default system the paper's, at its Figure 9 point ``v0 = 2.5, T01 = 30,
     T02 = 19.62``) and samples it by the solver's dense interpolation at ``ts`` (default
     ``0, dt_save, ..., t_end``). Parameters are scalars or 1-D arrays by name exactly as
-    in ``classify_grid``; 1-D arrays become batch dimensions. Of the protocol only
+    in ``classify_grid``; 1-D arrays become batch dimensions (``layout="grid"``, the
+    default: crossed, one dimension each), or are zipped into points (``layout="points"``:
+    arrays of one length ``N``, point ``k`` takes the ``k``-th value of each, as in
+    :func:`~stickslip_jax.classify_points`, for trajectories at the points of a
+    ``classify_points`` Dataset). Of the protocol only
     ``t_end`` (default 120 s), ``y0`` and ``t_transient`` (default ``t_end / 2``, kept as
     an attribute: phase portraits show the window after it) matter; ``numerics`` and
     ``execution`` as in ``classify_grid``.
 
-    **Returns** a Dataset with dimensions ``(swept..., oscillator, time)``:
+    **Returns** a Dataset with dimensions ``(swept..., oscillator, time)`` (with
+    ``layout="points"``: ``(point, oscillator, time)``, each varied parameter a
+    coordinate along ``point``):
     ``position`` x_i [m], ``velocity`` x_i' [m/s], ``stuck`` (0/1: the mass is stuck
     to the belt and its applied force is held, ``|F_i| <= F_s,i``), and per point
     ``status`` and ``n_steps``. Where a point's solve failed or escaped (``status`` not
@@ -153,7 +160,7 @@ def simulate(
         {"protocol": protocol, "numerics": numerics, "execution": execution},
         protocol_defaults=defaults,
     )
-    grid = make_grid(system, values)
+    grid = grid_of(system, values, layout)
     prot, num, exe = options["protocol"], options["numerics"], options["execution"]
     dt = np.dtype(num.dtype)
     ts_np = _times(ts, dt_save, prot.t_end)
@@ -170,7 +177,8 @@ def simulate(
     dims = tuple(grid.axes)
     shape = grid.shape
     n = system.n
-    coords = parameter_coords(grid.axes, grid.scalars, grid_metadata(grid), n)
+    along = None if grid.varied is None else {k: grid.points[k] for k in grid.varied}
+    coords = parameter_coords(grid.axes, grid.scalars, grid_metadata(grid), n, along=along)
     coords["time"] = xr.Variable("time", ts_np, {"long_name": "time", "units": "s"})
     per = (*dims, "oscillator", "time")
     status_attrs = next(v.attrs for v in CORE_VARIABLES if v.name == "status")
@@ -205,6 +213,8 @@ def simulate(
         **protocol_config(rprot, system.state_names()),
         **num.config(),
         **step_checks(system),
+        "swept": ",".join(grid.axes if along is None else along) or "none",
+        "layout": layout,
     }
     for key in ("alpha", "delta", "perturbation", "twin_components"):
         config.pop(key)
