@@ -123,6 +123,10 @@ def test_a_classification_of_the_other_layout_or_points_is_refused():
     bare = points[["chaotic", "status"]].drop_attrs()
     refused(bare.drop_vars("v0"), "does not give `v0` along `point`")
     refused(bare, "does not have the grid's `v0` axis", "grid")
+    # The paper's system without values: its one point (a grid's section for a grid).
+    titled = bare.assign_attrs(title="stickslip_jax classify_grid")
+    with pytest.raises(ValueError, match="not of classify_points"):
+        ss.sensitivity_map(layout="points", classification=titled)
     with pytest.raises(ValueError, match="`layout` must be 'grid'"):
         ss.sensitivity_map(system=stribeck, v0=v0, layout="zipped", **SHORT)
     with pytest.raises(ValueError, match="`layout` must be 'grid'"):

@@ -107,9 +107,10 @@ def sensitivity_map(
     takes its section ``T02 = 19.62``). ``system``: default the paper's. ``wrt``: a name
     or names of the system's parameters (default ``("v0",)``). ``layout="points"``: the
     1-D arrays are zipped into points instead (one length ``N``, point ``k`` the
-    ``k``-th value of each, as in :func:`~stickslip_jax.classify_points`; the
-    classification is then ``classify_points``'s). Protocol and numerics as
-    in :func:`~stickslip_jax.amplitudes`. ``classification``: a Dataset of
+    ``k``-th value of each, as in :func:`~stickslip_jax.classify_points`, and with no
+    values at all the system's one point; the classification is then
+    ``classify_points``'s). Protocol and numerics as in
+    :func:`~stickslip_jax.amplitudes`. ``classification``: a Dataset of
     ``classify_grid`` (``classify_points`` for points) of the same system on the same
     grid (points), with the same ``y0``,
     ``t_end`` and ``t_transient`` (its ``chaotic`` and ``status`` are used; the
@@ -143,7 +144,7 @@ def sensitivity_map(
         )
     bound = bind_parameters("sensitivity_map", system, values, parameters)
     bound = {k: v for k, v in bound.items() if v is not None}
-    if not explicit and not bound:
+    if not explicit and not bound and layout == "grid":
         bound = {"v0": paper_axis("v0"), "T01": paper_axis("T01"), "T02": PAPER_SECTION_T02}
     grid = grid_of(system, bound, layout)
     cfg = make_config(
