@@ -217,10 +217,6 @@ def bind_parameters(
     return values
 
 
-#: How the 1-D arrays of a call combine: crossed into a grid or zipped into points.
-LAYOUTS = ("grid", "points")
-
-
 def grid_of(system: AbstractBeltSystem, values: Mapping[str, object], layout) -> Grid:
     """The parameter values of a call as a grid (``layout="grid"``: every 1-D array an
     axis, crossed; :func:`~stickslip_jax.sweep.make_grid`) or as points

@@ -96,7 +96,8 @@ def check_classification(ds, grid: Grid, system: AbstractBeltSystem, cfg, y0: np
     """
     if not isinstance(ds, xr.Dataset) or "chaotic" not in ds or "status" not in ds:
         raise ValueError(
-            "`classification` must be a Dataset of classify_grid with `chaotic` and `status` "
+            "`classification` must be a Dataset of classify_grid (of classify_points for "
+            "points) with `chaotic` and `status` "
             "(computed with the twin test: indicators must include 'twin')."
         )
     config = _classification_config(ds)

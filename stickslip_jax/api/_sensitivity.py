@@ -112,7 +112,7 @@ def sensitivity_map(
     ``classify_points``'s). Protocol and numerics as in
     :func:`~stickslip_jax.amplitudes`. ``classification``: a Dataset of
     ``classify_grid`` (``classify_points`` for points) of the same system on the same
-    grid (points), with the same ``y0``,
+    grid (the same points in the same order), with the same ``y0``,
     ``t_end`` and ``t_transient`` (its ``chaotic`` and ``status`` are used; the
     oscillators, swept axes, fixed parameters and, where its attributes give them, the
     system's class and the protocol are checked, a ``ValueError`` naming a mismatch);
