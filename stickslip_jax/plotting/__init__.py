@@ -46,6 +46,14 @@ was drawn.  Axis labels read ``"<long_name> <symbol> [<units>]"`` from the CF
 attributes (without a symbol already in ``long_name``, nor units of a flag) and wrap
 onto several lines beyond 40 characters.
 
+Points given one by one (``classify_points``: the dimension ``point``, the varied
+parameters as coordinates along it) are drawn by the same functions: a map draws one
+marker per point at its ``(x, y)``, coloured as a grid's cell (a failed point grey
+with a dark cross; ``artists["points"]``, the marker collection in point order, with
+``artists["mesh"]`` None; the chaos probability's markers are ``artists["mesh"]``), and
+a sample of one varied parameter with distinct values (for instance one line selected
+from a larger sample) is drawn as that 1-D sweep's strips or orbit diagram.
+
 Colour choices: categorical maps use discrete samples of *cividis* (monotone lightness,
 readable in grey scale and by colour-blind readers; the two-oscillator congruence map adds
 the Okabe-Ito orange and blue, still ordered in lightness); cells whose integration failed
@@ -58,7 +66,8 @@ Layout: ``_common`` (result type, styles, oscillator selection), ``_grid`` (cell
 categorical mesh), ``_maps`` (chaos and stick-class maps), ``_probability``
 (the chaos-probability map and strips), ``_strips`` (the same as strips
 of a 1-D sweep), ``_classification`` (congruence map, summary figure), ``_trajectories``
-(phase portraits, time series), ``_orbit`` (orbit diagrams, periodicity maps).
+(phase portraits, time series), ``_orbit`` (orbit diagrams, periodicity maps),
+``_points`` (points given one by one: their section and markers).
 """
 
 from ._classification import (

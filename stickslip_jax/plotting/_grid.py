@@ -26,6 +26,7 @@ from ._common import (
     axis_label,
     param_text,
 )
+from ._points import POINT_DIM, categorical_points, is_points, points_section, varied
 
 
 class Categories(NamedTuple):
@@ -64,6 +65,8 @@ def swept_dims(da: xr.DataArray) -> list[Hashable]:
 def _check_dim(name: Hashable, arg: str, dims: list[Hashable], sub: xr.Dataset, ref: str):
     if name not in dims:
         hint = " (it is a scalar coordinate: it was selected away)" if name in sub.coords else ""
+        if name in sub.coords and sub[name].ndim:
+            hint = f" (it is a coordinate along {list(sub[name].dims)})"
         raise ValueError(
             f"{arg}={name!r} is not a swept dimension of {ref!r}{hint}; swept dimensions: {dims}"
         )
@@ -89,6 +92,8 @@ def is_one_dimensional(da: xr.DataArray, x: Hashable | None, y: Hashable | None)
     """True when ``y`` is None and no swept dimension besides ``x`` has more than 1 value."""
     if y is not None:
         return False
+    if is_points(da):
+        return len(varied(da)) <= 1
     x = resolve_x(da, x)
     return all(da.sizes[d] == 1 for d in swept_dims(da) if d != x)
 
@@ -135,6 +140,11 @@ def section(
     ``ref``) and, for a map asked of a 1-D sweep, the function ``hint`` that draws strips.
     """
     name = name or ref
+    if is_points(sub[ref]):
+        out = points_section(sub, ref, x, y, strips=strips, name=name, hint=hint)
+        if not strips:
+            return out
+        sub = out  # a 1-D sweep of distinct values: drawn as a grid along it
     dims = swept_dims(sub[ref])
     x = resolve_x(sub[ref], x, name)
     _check_dim(x, "x", dims, sub, name)
@@ -203,6 +213,8 @@ def cell_positions(
 
     For strips the vertical coordinate is the row index of the oscillator.
     """
+    if cells.ndim == 1:  # points (``classify_points``): each at its own (x, y)
+        return grid[x].values[cells].astype(float), grid[y].values[cells].astype(float)
     jj, ii = np.nonzero(cells)
     xs = grid[x].values[ii].astype(float)
     ys = jj.astype(float) if y is None else grid[y].values[jj].astype(float)
@@ -264,7 +276,20 @@ def categorical_mesh(
 
     With ``y=None`` the rows are the oscillators of ``grid`` (strips, first on top, tick
     labels ``"oscillator k"``).  Cells of ``cats.failed_code`` get a hatched overlay.
+    Points given one by one (``grid`` along ``point``) are drawn as markers instead
+    (:func:`~stickslip_jax.plotting._points.categorical_points`).
     """
+    if y is not None and grid[x].dims == (POINT_DIM,):
+        return categorical_points(
+            ax,
+            grid,
+            x,
+            y,
+            cats,
+            legend=legend,
+            legend_counts=legend_counts,
+            legend_extra=legend_extra,
+        )
     codes, colors, labels, failed_code = cats
     xe = cell_edges(grid[x].values, x)
     rows = None if y is None else grid[y].values

@@ -39,6 +39,7 @@ from ._grid import (
     map_title,
     prepare_grid,
 )
+from ._points import marker_size
 
 _STICK_SYMBOL = r"$\max\,\Delta t_\mathrm{st}$"
 
@@ -163,10 +164,13 @@ def stick_panel(
     crosses = None
     if show_brief:
         xs, ys = cell_positions(grid, x, y, brief_cells)
-        bbox = ax.get_window_extent()
-        ny, nx = vals.shape
-        cell_pt = min(bbox.width / nx, bbox.height / ny) * 72 / fig.dpi
-        size = float(np.clip(0.7 * cell_pt, 2.0, 7.0)) ** 2
+        if vals.ndim == 1:  # points: a cross over the marker
+            size = marker_size(vals.size)
+        else:
+            bbox = ax.get_window_extent()
+            ny, nx = vals.shape
+            cell_pt = min(bbox.width / nx, bbox.height / ny) * 72 / fig.dpi
+            size = float(np.clip(0.7 * cell_pt, 2.0, 7.0)) ** 2
         crosses = ax.scatter(
             xs, ys, s=size, marker="x", c="black", linewidths=0.8, zorder=3, label="condition (5)"
         )
@@ -207,13 +211,15 @@ def plot_chaos_map(
     ----------
     ds : xarray.Dataset
         Output of ``classify_grid`` with variables ``chaotic`` (swept dims...,
-        oscillator) and ``status`` (swept dims...).
+        oscillator) and ``status`` (swept dims...), or of ``classify_points``
+        (dimension ``point``: one marker per point, see the package docstring).
     oscillator : int, optional
         Which oscillator, any value of the ``oscillator`` coordinate (default: the first;
         for the paper's pair, 1 -> panel (a), 2 -> panel (b) of Figures 3-4).
     x : hashable, optional
         Swept dimension on the horizontal axis (default ``v0`` if swept, else the first
-        swept dimension of size > 1).
+        swept dimension of size > 1; for points a varied parameter, default ``v0`` if
+        it varies, else the first).
     y : hashable, optional
         Swept dimension on the vertical axis.  Inferred when exactly one other swept
         dimension of size > 1 remains (e.g. ``T01`` for Figure 3, ``T02`` for Figure 4).
@@ -234,7 +240,10 @@ def plot_chaos_map(
     PlotResult
         ``(fig, ax, artists)``; ``artists["mesh"]`` is the QuadMesh whose array holds
         the category codes of ``artists["categories"]`` (0 regular, 1 chaotic, 2 failed),
-        ``artists["failed"]`` the hatched overlay of failed cells (or None).
+        ``artists["failed"]`` the hatched overlay of failed cells (or None). For points:
+        ``artists["points"]`` the markers (offsets ``(x, y)``, face colours those of the
+        categories, in point order), ``artists["failed"]`` the crosses of the failed
+        points (or None), ``artists["mesh"]`` None.
 
     Raises
     ------

@@ -45,6 +45,7 @@ from ._grid import (
     map_title,
     prepare_grid,
 )
+from ._points import as_line, is_points
 
 _BUFFER_DIM = "maximum"
 
@@ -103,6 +104,8 @@ def plot_orbit_diagram(
     elif chaotic is None:
         chaotic = "chaotic" in ds.data_vars
     ds = with_oscillator_coord(ds)
+    if is_points(ds):  # points of one varied parameter: a 1-D sweep along it
+        ds, parameter = as_line(ds, parameter, "maxima")
     osc = resolve_oscillator(oscillator_values(ds), oscillator)
     maxima = select_oscillators(ds, "maxima", osc)
     variables = {"maxima": maxima}

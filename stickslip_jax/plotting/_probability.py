@@ -41,8 +41,37 @@ from ._grid import (
     strip_axis,
     strip_edges,
 )
+from ._points import marker_size
 
 __all__ = ["plot_chaos_probability_map"]
+
+
+def _probability_points(ax, grid, x, y, prob, failed, cmap):
+    """The probabilities of points given one by one as markers at their ``(x, y)``
+    (a failed point grey with a dark cross); the PathCollection holds them in order."""
+    xs = np.asarray(grid[x].values, dtype=float)
+    ys = np.asarray(grid[y].values, dtype=float)
+    size = marker_size(prob.size)
+    mesh = ax.scatter(
+        xs,
+        ys,
+        s=size,
+        c=np.ma.masked_invalid(prob),
+        cmap=cmap,
+        vmin=0.0,
+        vmax=1.0,
+        edgecolors="0.3",
+        linewidths=0.4,
+        plotnonfinite=True,
+        zorder=2,
+    )
+    failed_coll = None
+    if failed.any():
+        failed_coll = ax.scatter(
+            xs[failed], ys[failed], s=size, marker="x", c=FAILED_HATCH_COLOR, linewidths=0.8
+        )
+    ax.margins(0.05)
+    return mesh, failed_coll
 
 
 def plot_chaos_probability_map(
@@ -109,19 +138,24 @@ def plot_chaos_probability_map(
     prob = np.where(failed, np.nan, prob)
 
     fig, ax = new_axes(ax, (7.0, 2.2 + 0.45 * len(oscs)) if strips else (7.0, 4.2))
-    xe = cell_edges(grid[x].values, x)
-    ye = strip_edges(grid) if strips else cell_edges(grid[y].values, y)
     cmap = CIVIDIS.reversed().with_extremes(bad=FAILED_COLOR)
-    data = np.ma.masked_invalid(prob)
-    mesh = ax.pcolormesh(xe, ye, data, cmap=cmap, vmin=0.0, vmax=1.0, shading="flat")
-    ax.set_xlim(xe[0], xe[-1])
-    ax.set_xlabel(axis_label(grid[x], str(x)))
-    if strips:
-        strip_axis(ax, grid, mesh.get_zorder() + 0.2)
+    points = prob.ndim == 1  # points given one by one: a marker each
+    if points:
+        mesh, failed_coll = _probability_points(ax, grid, x, y, prob, failed, cmap)
     else:
-        ax.set_ylim(ye[0], ye[-1])
+        xe = cell_edges(grid[x].values, x)
+        ye = strip_edges(grid) if strips else cell_edges(grid[y].values, y)
+        data = np.ma.masked_invalid(prob)
+        mesh = ax.pcolormesh(xe, ye, data, cmap=cmap, vmin=0.0, vmax=1.0, shading="flat")
+        ax.set_xlim(xe[0], xe[-1])
+        if strips:
+            strip_axis(ax, grid, mesh.get_zorder() + 0.2)
+        else:
+            ax.set_ylim(ye[0], ye[-1])
+        failed_coll = hatch_cells(ax, xe, ye, failed, mesh.get_zorder() + 0.1)
+    ax.set_xlabel(axis_label(grid[x], str(x)))
+    if not strips:
         ax.set_ylabel(axis_label(grid[y], str(y)))
-    failed_coll = hatch_cells(ax, xe, ye, failed, mesh.get_zorder() + 0.1)
 
     uncertain = None
     handles: list[Any] = []
@@ -132,9 +166,12 @@ def plot_chaos_probability_map(
             np.nan_to_num(grid["chaos_verdict"].values.astype(float), nan=-1) == code
         ) & ~failed
         xs, ys = cell_positions(grid, x, y, cells)
-        bbox = ax.get_window_extent()
-        cell_pt = min(bbox.width / prob.shape[1], bbox.height / prob.shape[0]) * 72 / fig.dpi
-        size = float(np.clip(0.6 * cell_pt, 2.0, 8.0)) ** 2
+        if points:  # a circle around the marker
+            size = 2.5 * marker_size(prob.size)
+        else:
+            bbox = ax.get_window_extent()
+            cell_pt = min(bbox.width / prob.shape[1], bbox.height / prob.shape[0]) * 72 / fig.dpi
+            size = float(np.clip(0.6 * cell_pt, 2.0, 8.0)) ** 2
         uncertain = ax.scatter(
             xs,
             ys,
