@@ -6,13 +6,18 @@ against it directly."""
 
 import logging
 
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 import xarray as xr
 from _datasets import computed_chunks, same
 
 import stickslip_jax as ss
-from stickslip_jax import models, testing as T
+from stickslip_jax import models, plotting, testing as T
 
 
 def test_points_are_the_grids_results_bit_for_bit():
@@ -31,6 +36,11 @@ def test_points_are_the_grids_results_bit_for_bit():
     # The paper's Fig. 7 point chaotic, Fig. 9's regular (tests/test_chaos.py, exact).
     chaotic = ds.chaotic.sel(oscillator=1).values
     assert chaotic[1] == chaotic[3] == 1 and chaotic[0] == 0
+    # The summary figure draws a marker per point (tests/test_plotting_points.py).
+    figure = plotting.plot_classification(ds)
+    markers = figure.artists["chaos1"]["points"].get_offsets()
+    np.testing.assert_array_equal(markers, np.c_[v0, T01])
+    plt.close(figure.fig)
 
 
 def test_a_single_mass_at_points_is_its_grid():
