@@ -26,7 +26,14 @@ from ._common import (
     axis_label,
     param_text,
 )
-from ._points import POINT_DIM, categorical_points, is_points, points_section, varied
+from ._points import (
+    POINT_DIM,
+    as_line,
+    categorical_points,
+    is_points,
+    points_section,
+    varied,
+)
 
 
 class Categories(NamedTuple):
@@ -140,11 +147,10 @@ def section(
     ``ref``) and, for a map asked of a 1-D sweep, the function ``hint`` that draws strips.
     """
     name = name or ref
-    if is_points(sub[ref]):
-        out = points_section(sub, ref, x, y, strips=strips, name=name, hint=hint)
-        if not strips:
-            return out
-        sub = out  # a 1-D sweep of distinct values: drawn as a grid along it
+    if is_points(sub[ref]) and not strips:
+        return points_section(sub, ref, x, y, name=name, hint=hint)
+    if is_points(sub[ref]):  # one varied parameter of distinct values: a 1-D grid
+        sub, x = as_line(sub, x, name)
     dims = swept_dims(sub[ref])
     x = resolve_x(sub[ref], x, name)
     _check_dim(x, "x", dims, sub, name)

@@ -104,18 +104,14 @@ def points_section(
     x: Hashable | None,
     y: Hashable | None,
     *,
-    strips: bool,
     name: str,
     hint: str | None,
-) -> tuple[xr.Dataset, Hashable, Hashable | None, list[Hashable]] | xr.Dataset:
-    """The points of ``sub`` on the axes ``(x, y)`` of a map: ``(sub, x, y, [])`` (``x``
-    default ``v0`` if varied, else the first varied parameter; ``y`` the other one when
-    exactly two vary). For strips, ``sub`` with ``point`` swapped for the one varied
-    parameter (returned alone: the caller draws it as a 1-D grid), which must then be
-    distinct at every point. Errors name the variable ``name`` and, for a map of a
-    one-parameter sample, the function ``hint`` that draws strips."""
-    if strips:
-        return as_line(sub, x, name)[0]
+) -> tuple[xr.Dataset, Hashable, Hashable, list[Hashable]]:
+    """The points of ``sub`` on the axes ``(x, y)`` of a map: ``(sub, x, y, [])``, the
+    parameters of a single value along ``point`` made scalar (``x`` default ``v0`` if
+    varied, else the first varied parameter; ``y`` the other one when exactly two vary).
+    Errors name the variable ``name`` and, for a map of a one-parameter sample, the
+    function ``hint`` that draws strips (a 1-D sweep: :func:`as_line`)."""
     sub = fixed_as_scalars(sub)
     names = varied(sub)
     if not names:
