@@ -254,3 +254,30 @@ def select_oscillators(ds: xr.Dataset, var: str, oscillators: Any) -> xr.DataArr
     if isinstance(oscillators, list):
         return da.sel({OSC_DIM: oscillators})
     return da.sel({OSC_DIM: oscillators}, drop=True)
+
+
+def side_legend(
+    ax: Axes,
+    handles: list[Any],
+    extra: Sequence[tuple[Any, str]],
+    *,
+    legend: bool,
+    title: str | None,
+) -> Any:
+    """The categories' legend to the right of a map (``handles``, then the labelled
+    ``extra`` handles appended to them), or None when ``legend`` is False."""
+    for handle, label in extra:
+        handle.set_label(label)
+        handles.append(handle)
+    if not legend:
+        return None
+    return ax.legend(
+        handles=handles,
+        loc="upper left",
+        bbox_to_anchor=(1.02, 1.0),
+        borderaxespad=0.0,
+        fontsize="small",
+        title=title,
+        title_fontsize="small",
+        frameon=False,
+    )

@@ -25,6 +25,7 @@ from ._common import (
     SECTION_PARAMS,
     axis_label,
     param_text,
+    side_legend,
 )
 from ._points import (
     POINT_DIM,
@@ -336,21 +337,8 @@ def categorical_mesh(
             )
         else:
             handles.append(Patch(facecolor=rgba, edgecolor="0.3", lw=0.5, label=text))
-    for handle, label in legend_extra:
-        handle.set_label(label)
-        handles.append(handle)
-    leg = None
-    if legend:
-        leg = ax.legend(
-            handles=handles,
-            loc="upper left",
-            bbox_to_anchor=(1.02, 1.0),
-            borderaxespad=0.0,
-            fontsize="small",
-            title="cells (count)" if legend_counts else None,
-            title_fontsize="small",
-            frameon=False,
-        )
+    title = "cells (count)" if legend_counts else None
+    leg = side_legend(ax, handles, legend_extra, legend=legend, title=title)
     return {
         "mesh": mesh,
         "failed": failed_coll,

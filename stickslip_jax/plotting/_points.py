@@ -19,7 +19,7 @@ from matplotlib.axes import Axes
 from matplotlib.colors import to_rgba
 from matplotlib.lines import Line2D
 
-from ._common import FAILED_HATCH_COLOR, OSC_DIM, axis_label
+from ._common import FAILED_HATCH_COLOR, OSC_DIM, axis_label, side_legend
 
 __all__ = [
     "POINT_DIM",
@@ -201,21 +201,8 @@ def categorical_points(
                 label=f"{label} ({count})" if legend_counts else label,
             )
         )
-    for handle, label in legend_extra:
-        handle.set_label(label)
-        handles.append(handle)
-    leg = None
-    if legend:
-        leg = ax.legend(
-            handles=handles,
-            loc="upper left",
-            bbox_to_anchor=(1.02, 1.0),
-            borderaxespad=0.0,
-            fontsize="small",
-            title="points (count)" if legend_counts else None,
-            title_fontsize="small",
-            frameon=False,
-        )
+    title = "points (count)" if legend_counts else None
+    leg = side_legend(ax, handles, legend_extra, legend=legend, title=title)
     return {
         "mesh": None,
         "points": points,
