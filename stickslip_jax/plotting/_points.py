@@ -25,6 +25,7 @@ __all__ = [
     "POINT_DIM",
     "as_line",
     "categorical_points",
+    "failed_crosses",
     "fixed_as_scalars",
     "is_points",
     "marker_size",
@@ -61,8 +62,21 @@ def varied(obj: xr.Dataset | xr.DataArray) -> list[Hashable]:
 def fixed_as_scalars(obj: xr.Dataset) -> xr.Dataset:
     """``obj`` with each parameter of a single value along ``point`` a scalar coordinate
     (so that titles quote it as a grid's fixed parameters)."""
-    fixed = [n for n in _along(obj) if n not in varied(obj) and obj.sizes[POINT_DIM] > 0]
+    if obj.sizes[POINT_DIM] == 0:
+        return obj
+    names = varied(obj)
+    fixed = [n for n in _along(obj) if n not in names]
     return obj.assign_coords({n: ((), obj[n].values[0], obj[n].attrs) for n in fixed})
+
+
+def failed_crosses(ax: Axes, xs: np.ndarray, ys: np.ndarray, failed: np.ndarray, size: float):
+    """A dark cross over each failed point's marker (the "hatch" of a failed cell), or
+    None when no point failed."""
+    if not failed.any():
+        return None
+    return ax.scatter(
+        xs[failed], ys[failed], s=size, marker="x", c=FAILED_HATCH_COLOR, linewidths=0.8, zorder=2.1
+    )
 
 
 def as_line(obj: xr.Dataset, x: Hashable | None, name: str) -> tuple[xr.Dataset, Hashable]:
@@ -160,25 +174,12 @@ def categorical_points(
     xs = np.asarray(grid[x].values, dtype=float)
     ys = np.asarray(grid[y].values, dtype=float)
     shown = ~np.isnan(codes)
-    rgba = np.array([to_rgba(c) for c in colors])
-    face = np.zeros((codes.size, 4))
-    face[shown] = rgba[codes[shown].astype(int)]
+    face = np.array([to_rgba(c) for c in colors])[codes[shown].astype(int)]
     size = marker_size(int(shown.sum()))
     points = ax.scatter(
-        xs[shown], ys[shown], s=size, c=face[shown], edgecolors="0.3", linewidths=0.4, zorder=2
+        xs[shown], ys[shown], s=size, c=face, edgecolors="0.3", linewidths=0.4, zorder=2
     )
-    failed = codes == failed_code
-    failed_coll = None
-    if failed.any():
-        failed_coll = ax.scatter(
-            xs[failed],
-            ys[failed],
-            s=size,
-            marker="x",
-            c=FAILED_HATCH_COLOR,
-            linewidths=0.8,
-            zorder=2.1,
-        )
+    failed_coll = failed_crosses(ax, xs, ys, codes == failed_code, size)
     ax.set_xlabel(axis_label(grid[x], str(x)))
     ax.set_ylabel(axis_label(grid[y], str(y)))
     ax.margins(0.05)

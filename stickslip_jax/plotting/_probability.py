@@ -41,7 +41,7 @@ from ._grid import (
     strip_axis,
     strip_edges,
 )
-from ._points import marker_size
+from ._points import failed_crosses, marker_size
 
 __all__ = ["plot_chaos_probability_map"]
 
@@ -65,13 +65,8 @@ def _probability_points(ax, grid, x, y, prob, failed, cmap):
         plotnonfinite=True,
         zorder=2,
     )
-    failed_coll = None
-    if failed.any():
-        failed_coll = ax.scatter(
-            xs[failed], ys[failed], s=size, marker="x", c=FAILED_HATCH_COLOR, linewidths=0.8
-        )
     ax.margins(0.05)
-    return mesh, failed_coll
+    return mesh, failed_crosses(ax, xs, ys, failed, size)
 
 
 def plot_chaos_probability_map(
